@@ -1,0 +1,149 @@
+"""The store's tables as SQLAlchemy 2 typed models.
+
+``campaigns`` -> ``generations`` -> ``individuals`` -> ``trials``. Unique keys make recording exactly-once:
+one generation per (campaign, number), one individual per (generation, member), one trial per (individual,
+repeat). ``campaign_id`` is repeated on individuals and trials so that per-campaign queries on a store with a
+million trials need no joins.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+NAMING = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+#: Trial statuses. ``pending`` waits to be run, ``claimed`` is leased by a robot or worker; the rest are final.
+TRIAL_STATUSES = ("pending", "claimed", "ok", "failed", "diverged", "timeout", "aborted")
+FINAL_TRIAL_STATUSES = ("ok", "failed", "diverged", "timeout", "aborted")
+CAMPAIGN_STATUSES = ("created", "running", "stopped", "finished")
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING)
+    type_annotation_map = {dict[str, Any]: JSON, int: Integer}
+
+
+class Campaign(Base):
+    __tablename__ = "campaigns"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    description: Mapped[str] = mapped_column(Text, default="")
+    parent_id: Mapped[int | None] = mapped_column(ForeignKey("campaigns.id"))
+    seeded_from_individual_id: Mapped[int | None] = mapped_column(
+        ForeignKey("individuals.id", use_alter=True, name="fk_campaigns_seeded_from_individual_id_individuals")
+    )
+    task: Mapped[str] = mapped_column(String(200))
+    strategy: Mapped[str] = mapped_column(String(50))
+    spec_text: Mapped[str] = mapped_column(Text)
+    spec_json: Mapped[dict[str, Any]] = mapped_column(JSON)
+    spec_hash: Mapped[str] = mapped_column(String(64))
+    seed: Mapped[int] = mapped_column(BigInteger)
+    status: Mapped[str] = mapped_column(String(20), default="created")
+    stop_reason: Mapped[str | None] = mapped_column(Text)
+    versions: Mapped[dict[str, Any]] = mapped_column(JSON)
+    owner: Mapped[str | None] = mapped_column(String(200))
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    epoch: Mapped[int] = mapped_column(Integer, default=0)
+    best_fitness: Mapped[float | None] = mapped_column(Float)
+    best_individual_id: Mapped[int | None] = mapped_column(
+        ForeignKey("individuals.id", use_alter=True, name="fk_campaigns_best_individual_id_individuals")
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class Generation(Base):
+    __tablename__ = "generations"
+    __table_args__ = (UniqueConstraint("campaign_id", "number"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"))
+    number: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(20), default="open")
+    #: The strategy state returned by ``ask``: ``tell`` is applied to it when the generation closes.
+    ask_state: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: The strategy state after ``tell``; the next generation's ``ask`` starts from it.
+    state: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    population: Mapped[int] = mapped_column(Integer)
+    trials_total: Mapped[int] = mapped_column(Integer)
+    trials_done: Mapped[int] = mapped_column(Integer, default=0)
+    successes: Mapped[int] = mapped_column(Integer, default=0)
+    failures: Mapped[int] = mapped_column(Integer, default=0)
+    best_fitness: Mapped[float | None] = mapped_column(Float)
+    mean_fitness: Mapped[float | None] = mapped_column(Float)
+    best_individual_id: Mapped[int | None] = mapped_column(
+        ForeignKey("individuals.id", use_alter=True, name="fk_generations_best_individual_id_individuals")
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    closed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class Individual(Base):
+    __tablename__ = "individuals"
+    __table_args__ = (UniqueConstraint("generation_id", "member"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"), index=True)
+    generation_id: Mapped[int] = mapped_column(ForeignKey("generations.id", ondelete="CASCADE"))
+    member: Mapped[int] = mapped_column(Integer)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    origin: Mapped[str] = mapped_column(String(20))
+    status: Mapped[str] = mapped_column(String(20), default="pending")
+    fitness: Mapped[float | None] = mapped_column(Float)
+    successes: Mapped[int] = mapped_column(Integer, default=0)
+    repeats: Mapped[int] = mapped_column(Integer)
+
+
+class Trial(Base):
+    __tablename__ = "trials"
+    __table_args__ = (
+        UniqueConstraint("individual_id", "repeat"),
+        Index("ix_trials_campaign_status", "campaign_id", "status"),
+        Index("ix_trials_generation_id", "generation_id"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id", ondelete="CASCADE"))
+    generation_id: Mapped[int] = mapped_column(ForeignKey("generations.id", ondelete="CASCADE"))
+    individual_id: Mapped[int] = mapped_column(ForeignKey("individuals.id", ondelete="CASCADE"))
+    repeat: Mapped[int] = mapped_column(Integer)
+    seed: Mapped[int] = mapped_column(BigInteger)
+    status: Mapped[str] = mapped_column(String(20), default="pending")
+    attempt: Mapped[int] = mapped_column(Integer, default=0)
+    lease_owner: Mapped[str | None] = mapped_column(String(200))
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    fitness: Mapped[float | None] = mapped_column(Float)
+    score: Mapped[float | None] = mapped_column(Float)
+    success: Mapped[bool | None] = mapped_column(Boolean)
+    falls: Mapped[int | None] = mapped_column(Integer)
+    metrics: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    error: Mapped[str | None] = mapped_column(Text)
+    sim_seconds: Mapped[float | None] = mapped_column(Float)
+    wall_seconds: Mapped[float | None] = mapped_column(Float)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

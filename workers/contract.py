@@ -1,0 +1,62 @@
+"""The trial contract: a `TrialSpec` goes out to a worker, a `TrialOutcome` comes back.
+
+Both are plain, picklable, JSON-able dataclasses. A trial is a pure function of its spec: the same spec gives
+the same outcome, bit for bit, on any machine with the same library versions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Terminal statuses a worker may report. ``ok`` is the only one whose fitness is the task's own.
+OUTCOME_STATUSES = ("ok", "failed", "diverged", "timeout")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything a worker needs to run one trial, and nothing that depends on where it runs."""
+
+    trial_id: int
+    task: str
+    params: dict[str, float]
+    seed: int
+    options: dict[str, Any] = field(default_factory=dict)
+    world: dict[str, Any] = field(default_factory=dict)
+    limits: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrialSpec:
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    """What one trial produced. ``fitness`` is None unless ``status == "ok"``."""
+
+    trial_id: int
+    status: str
+    fitness: float | None = None
+    success: bool = False
+    metrics: dict[str, float] = field(default_factory=dict)
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    error: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.status not in OUTCOME_STATUSES:
+            raise ValueError(f"unknown outcome status {self.status!r}; expected one of {OUTCOME_STATUSES}")
+        if self.status == "ok" and (self.fitness is None or not math.isfinite(self.fitness)):
+            raise ValueError("an 'ok' outcome needs a finite fitness")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrialOutcome:
+        return cls(**data)

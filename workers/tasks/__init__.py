@@ -1,0 +1,119 @@
+"""The task registry and the function that runs one trial.
+
+A task is a registered name (``bench.sphere``, ``nao.beacon_walk``, ``cheetah.run``) that knows its parameter
+space, its options, its worlds and how to turn a rollout into a fitness and metrics. Tasks are imported lazily
+so that listing them, or running an analytic one, never loads MuJoCo models.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+import traceback
+
+from workers.contract import TrialOutcome, TrialSpec
+from workers.tasks.base import (
+    DivergedError,
+    Evaluation,
+    Parameter,
+    Task,
+    TaskOptionError,
+    TrialTimeoutError,
+)
+
+__all__ = [
+    "DivergedError",
+    "Evaluation",
+    "Parameter",
+    "Task",
+    "TaskOptionError",
+    "TrialTimeoutError",
+    "UnknownTaskError",
+    "get_task",
+    "run_trial",
+    "task_names",
+]
+
+#: name -> "module:attribute" of a Task instance. Add a robot's tasks here.
+_REGISTRY: dict[str, str] = {
+    "bench.sphere": "workers.tasks.analytic:SPHERE",
+    "bench.rosenbrock": "workers.tasks.analytic:ROSENBROCK",
+    "bench.rastrigin": "workers.tasks.analytic:RASTRIGIN",
+}
+_LOADED: dict[str, Task] = {}
+
+
+class UnknownTaskError(KeyError):
+    """A task name that is not registered; the message lists the registered ones."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def task_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def get_task(name: str) -> Task:
+    """The registered task called ``name``; unknown names fail listing what exists."""
+    task = _LOADED.get(name)
+    if task is not None:
+        return task
+    target = _REGISTRY.get(name)
+    if target is None:
+        raise UnknownTaskError(f"unknown task {name!r}; registered tasks: {', '.join(task_names())}")
+    module_name, attr = target.split(":")
+    task = getattr(importlib.import_module(module_name), attr)
+    _LOADED[name] = task
+    return task
+
+
+def run_trial(spec: TrialSpec) -> TrialOutcome:
+    """Run one trial and never raise: every failure becomes an outcome with a status and a reason.
+
+    A non-finite fitness is reported as ``diverged``: MuJoCo resets a diverged state silently, so a task's
+    own checks and this one make sure such a trial can never carry a finite-looking score.
+    """
+    start = time.perf_counter()
+    timeout = spec.limits.get("timeout_s")
+    deadline = time.monotonic() + timeout if timeout else None
+    try:
+        task = get_task(spec.task)
+        result = task.evaluate(
+            spec.params, seed=spec.seed, options=spec.options, world=spec.world, deadline=deadline
+        )
+    except DivergedError as exc:
+        return _failed(spec, "diverged", str(exc), start)
+    except TrialTimeoutError as exc:
+        return _failed(spec, "timeout", str(exc), start)
+    except Exception as exc:  # noqa: BLE001 - a trial must report, never crash its worker
+        detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        return _failed(spec, "failed", detail, start)
+    wall = time.perf_counter() - start
+    if not math.isfinite(result.fitness) or any(
+        isinstance(v, float) and not math.isfinite(v) for v in result.metrics.values()
+    ):
+        return TrialOutcome(
+            trial_id=spec.trial_id,
+            status="diverged",
+            metrics=result.metrics,
+            sim_seconds=result.sim_seconds,
+            wall_seconds=wall,
+            error="non-finite fitness or metric",
+        )
+    return TrialOutcome(
+        trial_id=spec.trial_id,
+        status="ok",
+        fitness=float(result.fitness),
+        success=bool(result.success),
+        metrics=result.metrics,
+        sim_seconds=result.sim_seconds,
+        wall_seconds=wall,
+    )
+
+
+def _failed(spec: TrialSpec, status: str, error: str, start: float) -> TrialOutcome:
+    return TrialOutcome(
+        trial_id=spec.trial_id, status=status, error=error, wall_seconds=time.perf_counter() - start
+    )

@@ -1,0 +1,110 @@
+"""Analytic benchmark tasks: test and benchmark the runner without physics.
+
+Each minimises a classic function f over ``dimensions`` parameters ``x0..x{n-1}``; the reported fitness is
+``-f(x)`` (plus optional seeded noise) because every task maximises. Options add a per-trial sleep
+(``delay_s``), a per-trial busy loop (``busy_s``, CPU-bound work for scaling benchmarks) and a seeded
+probability of a non-finite result (``diverge_probability``) to exercise the failure paths.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from workers.tasks.base import Evaluation, Parameter, Task, TaskOptionError, TrialTimeoutError
+
+
+class AnalyticTask(Task):
+    failure_score = -1.0e6
+    option_defaults: dict[str, Any] = {
+        "dimensions": 2,
+        "noise": 0.0,
+        "delay_s": 0.0,
+        "busy_s": 0.0,
+        "diverge_probability": 0.0,
+        "success_below": 1.0e-3,
+    }
+
+    def __init__(self, name: str, low: float, high: float, base: float) -> None:
+        self.name = name
+        self._bounds = (low, high, base)
+
+    def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
+        resolved = super().resolve_options(options)
+        if not 1 <= resolved["dimensions"] <= 1000:
+            raise TaskOptionError("dimensions", "must be between 1 and 1000")
+        for key in ("noise", "delay_s", "busy_s"):
+            if resolved[key] < 0:
+                raise TaskOptionError(key, "must not be negative")
+        if not 0.0 <= resolved["diverge_probability"] <= 1.0:
+            raise TaskOptionError("diverge_probability", "must be within [0, 1]")
+        return resolved
+
+    def parameters(self, options: dict[str, Any]) -> tuple[Parameter, ...]:
+        low, high, base = self._bounds
+        return tuple(Parameter(f"x{i}", low, high, base) for i in range(int(options.get("dimensions", 2))))
+
+    def value(self, x: np.ndarray) -> float:
+        raise NotImplementedError
+
+    def evaluate(
+        self,
+        params: dict[str, float],
+        *,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+        deadline: float | None,
+    ) -> Evaluation:
+        n = int(options.get("dimensions", 2))
+        x = np.array([params[f"x{i}"] for i in range(n)], dtype=float)
+        rng = np.random.default_rng(seed)
+        if options.get("delay_s", 0.0) > 0:
+            time.sleep(options["delay_s"])
+        if options.get("busy_s", 0.0) > 0:
+            _spin(options["busy_s"], deadline)
+        value = self.value(x)
+        noise = float(options.get("noise", 0.0)) * float(rng.standard_normal())
+        if rng.random() < options.get("diverge_probability", 0.0):
+            value = math.nan
+        fitness = -value + noise
+        return Evaluation(
+            fitness=fitness,
+            success=bool(value < options.get("success_below", 1.0e-3)),
+            metrics={"value": value},
+        )
+
+
+def _spin(seconds: float, deadline: float | None) -> None:
+    end = time.perf_counter() + seconds
+    acc = 0.0
+    while time.perf_counter() < end:
+        for i in range(1000):
+            acc += math.sqrt(i)
+        if deadline is not None and time.monotonic() > deadline:
+            raise TrialTimeoutError(f"busy loop ran past the {seconds} s deadline")
+
+
+class Sphere(AnalyticTask):
+    def value(self, x: np.ndarray) -> float:
+        return float(np.dot(x, x))
+
+
+class Rosenbrock(AnalyticTask):
+    def value(self, x: np.ndarray) -> float:
+        if x.size < 2:
+            return float((1.0 - x[0]) ** 2)
+        return float(np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2))
+
+
+class Rastrigin(AnalyticTask):
+    def value(self, x: np.ndarray) -> float:
+        return float(10.0 * x.size + np.sum(x * x - 10.0 * np.cos(2.0 * math.pi * x)))
+
+
+SPHERE = Sphere("bench.sphere", -5.0, 5.0, 1.0)
+ROSENBROCK = Rosenbrock("bench.rosenbrock", -2.048, 2.048, 0.0)
+RASTRIGIN = Rastrigin("bench.rastrigin", -5.12, 5.12, 1.0)
