@@ -26,6 +26,8 @@ class TrialSpec:
     options: dict[str, Any] = field(default_factory=dict)
     world: dict[str, Any] = field(default_factory=dict)
     limits: dict[str, float] = field(default_factory=dict)
+    #: Which attempt this is (0 first). Bookkeeping only: it never changes what the trial computes.
+    attempt: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -47,6 +49,8 @@ class TrialOutcome:
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
     error: str | None = None
+    #: The attempt of the spec this outcome answers; the store accepts only the current attempt.
+    attempt: int = 0
 
     def __post_init__(self) -> None:
         if self.status not in OUTCOME_STATUSES:

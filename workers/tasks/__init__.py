@@ -101,6 +101,7 @@ def run_trial(spec: TrialSpec) -> TrialOutcome:
             sim_seconds=result.sim_seconds,
             wall_seconds=wall,
             error="non-finite fitness or metric",
+            attempt=spec.attempt,
         )
     return TrialOutcome(
         trial_id=spec.trial_id,
@@ -110,10 +111,15 @@ def run_trial(spec: TrialSpec) -> TrialOutcome:
         metrics=result.metrics,
         sim_seconds=result.sim_seconds,
         wall_seconds=wall,
+        attempt=spec.attempt,
     )
 
 
 def _failed(spec: TrialSpec, status: str, error: str, start: float) -> TrialOutcome:
     return TrialOutcome(
-        trial_id=spec.trial_id, status=status, error=error, wall_seconds=time.perf_counter() - start
+        trial_id=spec.trial_id,
+        status=status,
+        error=error,
+        wall_seconds=time.perf_counter() - start,
+        attempt=spec.attempt,
     )
