@@ -57,3 +57,117 @@ def pg_url() -> Iterator[str]:
 def store_url(request) -> str:
     """The same test against both backends."""
     return request.getfixturevalue("sqlite_url" if request.param == "sqlite" else "pg_url")
+
+
+# Columns that legitimately differ between two runs of the same campaign: wall-clock times and lease
+# bookkeeping. Everything else must be equal, bit for bit, between an interrupted and an uninterrupted run.
+VOLATILE_COLUMNS = {
+    "created_at", "updated_at", "finished_at", "closed_at", "started_at", "wall_seconds", "owner",
+    "lease_expires_at", "lease_owner", "epoch", "versions",
+}
+
+
+def store_snapshot(url: str, *, ignore: set[str] = frozenset()) -> dict[str, list[tuple]]:
+    """Every table's rows keyed by natural keys (campaign name, generation, member, repeat), in that order.
+
+    Surrogate ids are left out: a PostgreSQL sequence is not rolled back with a crashed transaction, so ids
+    may differ between runs that stored identical results.
+    """
+    from sqlalchemy import create_engine, select
+
+    from campaign.store.models import Campaign, Generation, Individual, Trial
+
+    skip = VOLATILE_COLUMNS | set(ignore)
+
+    def cols(model):  # type: ignore[no-untyped-def]
+        return [
+            c for c in model.__table__.columns
+            if c.name not in skip and c.name != "id" and not c.name.endswith("_id")
+        ]
+
+    engine = create_engine(url)
+    try:
+        with engine.connect() as conn:
+            snapshot = {
+                "campaigns": conn.execute(select(*cols(Campaign)).order_by(Campaign.name)).all(),
+                "generations": conn.execute(
+                    select(Campaign.name, *cols(Generation))
+                    .join(Campaign, Campaign.id == Generation.campaign_id)
+                    .order_by(Campaign.name, Generation.number)
+                ).all(),
+                "individuals": conn.execute(
+                    select(Campaign.name, Generation.number, *cols(Individual))
+                    .join(Generation, Generation.id == Individual.generation_id)
+                    .join(Campaign, Campaign.id == Individual.campaign_id)
+                    .order_by(Campaign.name, Generation.number, Individual.member)
+                ).all(),
+                "trials": conn.execute(
+                    select(Campaign.name, Generation.number, Individual.member, *cols(Trial))
+                    .join(Individual, Individual.id == Trial.individual_id)
+                    .join(Generation, Generation.id == Trial.generation_id)
+                    .join(Campaign, Campaign.id == Trial.campaign_id)
+                    .order_by(Campaign.name, Generation.number, Individual.member, Trial.repeat)
+                ).all(),
+            }
+    finally:
+        engine.dispose()
+    return {k: [tuple(r) for r in v] for k, v in snapshot.items()}
+
+
+@pytest.fixture
+def snapshot():
+    return store_snapshot
+
+
+# -- Ray: one local instance for the whole test session ------------------------------------------------------
+# ray.init costs 3-5 s and ray.shutdown 1-2 s on this machine, so tests share one instance. A test that needs
+# a Ray of its own (a multi-node Cluster, an executor that starts Ray itself) shuts this one down; the next
+# test asking for ``ray_local`` starts it again. Token authentication is off for tests: Ray reads the
+# setting when it is imported, so it is set here, before any test can import it.
+os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+
+
+def ray_init_local() -> None:
+    """Start the shared local instance: 2 CPUs, no dashboard, Ray's logs kept quiet."""
+    import logging
+
+    import ray
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    paths = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root not in paths:
+        os.environ["PYTHONPATH"] = os.pathsep.join([root, *paths])  # workers import this checkout
+    ray.init(
+        address="local",
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        logging_level=logging.WARNING,
+    )
+    _ray_session_dirs.append(ray._private.worker._global_node.get_session_dir_path())
+
+
+_ray_session_dirs: list[str] = []
+
+
+@pytest.fixture(scope="session")
+def _ray_session() -> Iterator[None]:
+    """Shuts the shared instance down at the end and removes the session folders it left under /tmp/ray."""
+    yield
+    import shutil
+
+    import ray
+
+    if ray.is_initialized():
+        ray.shutdown()
+    for path in _ray_session_dirs:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture
+def ray_local(_ray_session: None) -> None:
+    """A running local Ray instance shared with the other tests (started on first use)."""
+    import ray
+
+    if not ray.is_initialized():
+        ray_init_local()

@@ -40,6 +40,8 @@ _REGISTRY: dict[str, str] = {
     "bench.sphere": "workers.tasks.analytic:SPHERE",
     "bench.rosenbrock": "workers.tasks.analytic:ROSENBROCK",
     "bench.rastrigin": "workers.tasks.analytic:RASTRIGIN",
+    "cheetah.run": "workers.cheetah.task:RUN",
+    "nao.beacon_walk": "workers.nao.task:BEACON_WALK",
 }
 _LOADED: dict[str, Task] = {}
 

@@ -1,0 +1,352 @@
+"""The ``campaign`` command line.
+
+Exit codes: 0 success; 1 unexpected internal error; 2 bad campaign file or bad usage (unknown campaign,
+changed spec, bad report); 3 store error; 4 store schema behind (the message prints the upgrade command);
+5 campaign held by another coordinator; 130 stopped by SIGINT (Ctrl-C); 143 stopped by SIGTERM.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from campaign import spec as spec_module
+from campaign.errors import CampaignError, UsageError
+from campaign.store import repository as repo
+from campaign.store.engine import Store, open_store, resolve_url
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Run gait-optimisation campaigns: MuJoCo trials on Ray, every result in SQLite or PostgreSQL.",
+)
+db_app = typer.Typer(add_completion=False, no_args_is_help=True, help="The store's schema.")
+app.add_typer(db_app, name="db")
+
+out = Console(highlight=False)
+err = Console(stderr=True, highlight=False)
+
+StoreOption = Annotated[
+    str | None,
+    typer.Option("--store", envvar="CAMPAIGN_STORE", help="SQLAlchemy URL of the store [default: sqlite:///campaigns.db]"),
+]
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _fail(exc: CampaignError) -> typer.Exit:
+    message = str(exc)
+    for line in message.splitlines() or [exc.__class__.__name__]:
+        err.print(f"error: {line}", markup=False, soft_wrap=True)
+    return typer.Exit(exc.exit_code)
+
+
+def _fmt(value: float | None, digits: int = 6) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+# --- start / resume ----------------------------------------------------------------------------------
+
+
+@app.command()
+def start(
+    file: Annotated[Path, typer.Argument(help="campaign file (TOML)")],
+    store: StoreOption = None,
+    name: Annotated[str | None, typer.Option(help="store under this name instead of [campaign] name")] = None,
+    executor: Annotated[str | None, typer.Option(help="ray or inline [default: the file's, else ray]")] = None,
+    workers: Annotated[int | None, typer.Option(help="Ray workers to start [default: one per CPU]")] = None,
+    ray_address: Annotated[
+        str | None, typer.Option("--ray-address", envvar="RAY_ADDRESS", help="join this Ray cluster")
+    ] = None,
+    verbose: Annotated[bool, typer.Option("--verbose", help="show Ray's own log output")] = False,
+) -> None:
+    """Start a campaign, or resume it if the store already holds it."""
+    try:
+        spec = spec_module.load(file)
+        if name is not None:
+            spec = spec.with_name(name)
+        _run(spec, store, executor, workers, ray_address, verbose, resume_hint=f"campaign start {file}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def resume(
+    name: Annotated[str, typer.Argument(help="campaign name")],
+    store: StoreOption = None,
+    executor: Annotated[str | None, typer.Option(help="ray or inline")] = None,
+    workers: Annotated[int | None, typer.Option(help="Ray workers to start")] = None,
+    ray_address: Annotated[str | None, typer.Option("--ray-address", envvar="RAY_ADDRESS")] = None,
+    verbose: Annotated[bool, typer.Option("--verbose")] = False,
+) -> None:
+    """Resume a stored campaign from the campaign file text kept in the store."""
+    try:
+        st = open_store(store, create=False)
+        info = repo.require_campaign(st, name)
+        spec = spec_module.loads(info.spec_text, source=f"<stored spec of {name}>")
+        if spec.name != name:
+            spec = spec.with_name(name)
+        st.dispose()
+        _run(spec, store, executor, workers, ray_address, verbose, resume_hint=f"campaign resume {name}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+def make_executor(kind: str, spec: spec_module.CampaignSpec, workers: int | None, address: str | None, verbose: bool):  # type: ignore[no-untyped-def]
+    if kind == "inline":
+        from campaign.executors.inline import InlineExecutor
+
+        return InlineExecutor()
+    if kind == "ray":
+        from campaign.executors.ray_executor import RayExecutor
+
+        return RayExecutor(
+            workers=workers or spec.execution.workers,
+            address=address or spec.execution.ray_address,
+            max_retries=spec.execution.retries,
+            trial_timeout_s=spec.execution.timeout_s,
+            batch_size=spec.execution.batch_size,
+            verbose=verbose,
+        )
+    raise UsageError(f"--executor: unknown executor {kind!r}; known: inline, ray")
+
+
+def _run(
+    spec: spec_module.CampaignSpec,
+    store_url: str | None,
+    executor_kind: str | None,
+    workers: int | None,
+    address: str | None,
+    verbose: bool,
+    resume_hint: str,
+) -> None:
+    from campaign.display import make_progress
+    from campaign.loop import CampaignRunner, Interrupted, StopFlag
+
+    store = open_store(store_url, create=True)
+    flag = StopFlag()
+    previous = _install_signals(flag)
+    kind = executor_kind or spec.execution.executor
+    try:
+        with make_progress(out, spec) as progress:
+            progress.message(f"campaign {spec.name}: store {resolve_url(store_url)}, executor {kind}")
+            with make_executor(kind, spec, workers, address, verbose) as executor:
+                runner = CampaignRunner(store, spec, executor, progress=progress, stop_flag=flag)
+                result = runner.run()
+    except Interrupted as stop:
+        err.print(f"stopped by {stop.signal_name}; what finished is stored. Resume with: {resume_hint}")
+        raise typer.Exit(EXIT_SIGNAL.get(stop.signal_name, 130)) from None
+    finally:
+        _restore_signals(previous)
+    info = result.campaign
+    _print_summary(store, info)
+    verb = "resumed and finished" if result.resumed else "finished"
+    out.print(f"campaign {info.name} {verb}: {result.stop_reason}")
+    store.dispose()
+
+
+def _install_signals(flag):  # type: ignore[no-untyped-def]
+    previous = {}
+
+    def handler(signum, _frame):  # type: ignore[no-untyped-def]
+        name = signal.Signals(signum).name
+        if flag.is_set():
+            raise KeyboardInterrupt
+        flag.set(name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def _restore_signals(previous) -> None:  # type: ignore[no-untyped-def]
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
+def _print_summary(store: Store, info: repo.CampaignInfo) -> None:
+    table = Table(title=f"{info.name} ({info.task}, {info.strategy})")
+    for column in ("generation", "best", "mean", "trials", "successes", "failed"):
+        table.add_column(column, justify="right")
+    for g in repo.generations(store, info.id):
+        table.add_row(
+            str(g.number), _fmt(g.best_fitness), _fmt(g.mean_fitness), str(g.trials_done), str(g.successes),
+            str(g.failures),
+        )
+    out.print(table)
+    best = repo.best_individual(store, info.id)
+    if best is not None:
+        out.print(f"best: fitness {_fmt(best.fitness)} (generation {best.generation}, member {best.member})")
+
+
+# --- reading -----------------------------------------------------------------------------------------
+
+
+@app.command("list")
+def list_(store: StoreOption = None) -> None:
+    """Every campaign in the store."""
+    try:
+        st = open_store(store, create=False)
+        rows = repo.list_campaigns(st)
+        names = {c.id: c.name for c in rows}
+        table = Table()
+        for column in ("name", "task", "strategy", "status", "generations", "best", "parent"):
+            table.add_column(column)
+        for c in rows:
+            gens = repo.generations(st, c.id)
+            table.add_row(
+                c.name, c.task, c.strategy, c.status, str(len(gens)), _fmt(c.best_fitness),
+                names.get(c.parent_id, "-") if c.parent_id else "-",
+            )
+        out.print(table)
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def show(name: Annotated[str, typer.Argument()], store: StoreOption = None) -> None:
+    """One row per generation: best, mean, trials, successes."""
+    try:
+        st = open_store(store, create=False)
+        info = repo.require_campaign(st, name)
+        _print_summary(st, info)
+        if info.parent_id is not None:
+            parent = repo.get_campaign_by_id(st, info.parent_id)
+            out.print(f"parent: {parent.name} (seeded from individual {info.seeded_from_individual_id})")
+        out.print(f"status: {info.status}" + (f" ({info.stop_reason})" if info.stop_reason else ""))
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def best(
+    name: Annotated[str, typer.Argument()],
+    store: StoreOption = None,
+    toml: Annotated[bool, typer.Option("--toml", help="print a [start] block for another campaign")] = False,
+    spread: Annotated[float, typer.Option(help="spread of the printed [start] block")] = 0.1,
+) -> None:
+    """The best individual's parameters."""
+    try:
+        st = open_store(store, create=False)
+        info = repo.require_campaign(st, name)
+        ind = repo.best_individual(st, info.id)
+        if ind is None:
+            raise UsageError(f"campaign {name!r} has no finished generation yet")
+        if toml:
+            center = ", ".join(f"{k} = {_toml_float(v)}" for k, v in ind.params.items())
+            print(f"# best of {name}: fitness {ind.fitness!r}, generation {ind.generation}, member {ind.member}")
+            print("[start]")
+            print('kind = "around"')
+            print(f"spread = {spread!r}")
+            print("include_center = true")
+            print(f"center = {{ {center} }}")
+            return
+        out.print(f"campaign {name}: best fitness {_fmt(ind.fitness, 10)} "
+                  f"(generation {ind.generation}, member {ind.member}, individual {ind.id})")
+        width = max(len(k) for k in ind.params) if ind.params else 0
+        for key, value in ind.params.items():
+            out.print(f"  {key:<{width}} = {value!r}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+def _toml_float(value: float) -> str:
+    text = repr(float(value))
+    return text if math.isfinite(value) else "nan"
+
+
+@app.command()
+def status(name: Annotated[str | None, typer.Argument()] = None, store: StoreOption = None) -> None:
+    """Where a campaign stands: generation, trials done / total, best so far, elapsed, ETA."""
+    from campaign.display import status_lines
+
+    try:
+        st = open_store(store, create=False)
+        infos = [repo.require_campaign(st, name)] if name else repo.list_campaigns(st)
+        if not infos:
+            out.print("the store holds no campaign")
+        for info in infos:
+            for line in status_lines(st, info):
+                out.print(line)
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def export(
+    name: Annotated[str, typer.Argument()],
+    format: Annotated[str, typer.Option("--format", help="csv or parquet")] = "csv",
+    out_dir: Annotated[Path, typer.Option("--out", help="directory to write into")] = Path("exports"),
+    store: StoreOption = None,
+) -> None:
+    """Write the campaign's tables as CSV or Parquet files."""
+    from campaign.export import export_campaign
+
+    try:
+        if format not in ("csv", "parquet"):
+            raise UsageError(f"--format: expected csv or parquet, got {format!r}")
+        st = open_store(store, create=False)
+        repo.require_campaign(st, name)
+        for path in export_campaign(st, name, format, out_dir):
+            out.print(str(path))
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def validate(file: Annotated[Path, typer.Argument(help="campaign file (TOML)")]) -> None:
+    """Check a campaign file; writes nothing."""
+    try:
+        spec = spec_module.load(file)
+    except CampaignError as exc:
+        raise _fail(exc) from None
+    out.print(
+        f"{file}: ok: campaign {spec.name}, task {spec.task} ({spec.space.dim} searched parameters), "
+        f"strategy {spec.strategy_kind}, {spec.evaluation.repeats} repeat(s) by {spec.evaluation.aggregate}"
+    )
+
+
+@db_app.command("upgrade")
+def db_upgrade(store: StoreOption = None) -> None:
+    """Bring the store's schema to this version of the code."""
+    from campaign.store import migrate
+
+    try:
+        url = resolve_url(store)
+        before, after = migrate.upgrade(url)
+        out.print(f"store {url}: {before or 'empty'} -> {after}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@db_app.command("current")
+def db_current(store: StoreOption = None) -> None:
+    """The store's schema revision and the one this code needs."""
+    from campaign.store import migrate
+
+    try:
+        url = resolve_url(store)
+        out.print(f"store {url}: revision {migrate.current(url) or 'none'}, code needs {migrate.head_revision()}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        err.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

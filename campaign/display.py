@@ -1,0 +1,205 @@
+"""What a person sees: a live progress display while a campaign runs, and ``campaign status`` lines.
+
+On a terminal the live display is a rich progress bar; when output goes to a file or a pipe it is one plain
+log line per generation and every few seconds, so logs of long campaigns stay readable.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import datetime
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from campaign.spec import CampaignSpec
+from campaign.store import repository as repo
+from campaign.store.engine import Store
+from workers.contract import TrialOutcome
+
+LOG_EVERY_S = 5.0
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.6g}"
+
+
+class _Tally:
+    """Counts shared by both displays."""
+
+    def __init__(self, spec: CampaignSpec) -> None:
+        self.spec = spec
+        self.started = time.monotonic()
+        self.generation = 0
+        self.total = 0
+        self.done = 0
+        self.failed = 0
+        self.recorded = 0
+        self.best: float | None = None
+        self.gen_scores: list[float] = []
+
+    def begin(self, number: int, total: int, done: int) -> None:
+        self.generation, self.total, self.done = number, total, done
+        self.gen_scores = []
+
+    def add(self, outcomes: list[TrialOutcome]) -> None:
+        self.done += len(outcomes)
+        self.recorded += len(outcomes)
+        for o in outcomes:
+            if o.status != "ok":
+                self.failed += 1
+            elif o.fitness is not None:
+                self.gen_scores.append(o.fitness)
+                self.best = o.fitness if self.best is None else max(self.best, o.fitness)
+
+    @property
+    def rate(self) -> float:
+        elapsed = time.monotonic() - self.started
+        return self.recorded / elapsed if elapsed > 0 else 0.0
+
+    def eta_s(self) -> float | None:
+        rate = self.rate
+        if rate <= 0:
+            return None
+        remaining = self.total - self.done
+        limit = self.spec.stop.generations
+        if limit is not None and self.total:
+            remaining += max(0, limit - self.generation - 1) * self.total
+        return remaining / rate
+
+    def line(self) -> str:
+        limit = self.spec.stop.generations
+        of = f"/{limit}" if limit else ""
+        mean = sum(self.gen_scores) / len(self.gen_scores) if self.gen_scores else None
+        eta = self.eta_s()
+        return (
+            f"generation {self.generation}{of}: trials {self.done}/{self.total}, failed {self.failed}, "
+            f"best trial {_fmt(self.best)}, mean {_fmt(mean)}, {self.rate:.1f} trials/s"
+            + (f", ETA {_duration(eta)}" if eta is not None else "")
+        )
+
+
+class PlainProgress:
+    def __init__(self, console: Console, spec: CampaignSpec) -> None:
+        self.console = console
+        self.tally = _Tally(spec)
+        self._last = 0.0
+
+    def generation_started(self, number: int, total: int, done: int) -> None:
+        self.tally.begin(number, total, done)
+        self.console.print(f"generation {number}: {total} trials, {done} already stored", markup=False, soft_wrap=True)
+
+    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+        self.tally.add(outcomes)
+        if time.monotonic() - self._last >= LOG_EVERY_S:
+            self._last = time.monotonic()
+            self.console.print(self.tally.line(), markup=False, soft_wrap=True)
+
+    def generation_closed(self, number: int, best: float | None, mean: float | None) -> None:
+        self.console.print(f"generation {number} closed: best {_fmt(best)}, mean {_fmt(mean)}", markup=False, soft_wrap=True)
+
+    def message(self, text: str) -> None:
+        self.console.print(text, markup=False, soft_wrap=True)
+
+
+class LiveProgress:
+    def __init__(self, console: Console, spec: CampaignSpec) -> None:
+        self.console = console
+        self.tally = _Tally(spec)
+        self.bar = Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("{task.fields[info]}"), console=console, transient=False,
+        )
+        self.task_id = self.bar.add_task("starting", total=None, info="")
+
+    def generation_started(self, number: int, total: int, done: int) -> None:
+        self.tally.begin(number, total, done)
+        limit = self.tally.spec.stop.generations
+        self.bar.update(
+            self.task_id, description=f"generation {number}" + (f"/{limit}" if limit else ""),
+            total=total, completed=done, info="",
+        )
+
+    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+        self.tally.add(outcomes)
+        t = self.tally
+        mean = sum(t.gen_scores) / len(t.gen_scores) if t.gen_scores else None
+        eta = t.eta_s()
+        self.bar.update(
+            self.task_id, completed=t.done,
+            info=f"failed {t.failed}  best {_fmt(t.best)}  mean {_fmt(mean)}  {t.rate:.1f}/s"
+            + (f"  ETA {_duration(eta)}" if eta is not None else ""),
+        )
+
+    def generation_closed(self, number: int, best: float | None, mean: float | None) -> None:
+        self.bar.console.print(f"generation {number} closed: best {_fmt(best)}, mean {_fmt(mean)}")
+
+    def message(self, text: str) -> None:
+        self.bar.console.print(text, markup=False)
+
+
+@contextmanager
+def make_progress(console: Console, spec: CampaignSpec) -> Iterator[PlainProgress | LiveProgress]:
+    if console.is_terminal:
+        live = LiveProgress(console, spec)
+        with live.bar:
+            yield live
+    else:
+        yield PlainProgress(console, spec)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    minutes, secs = divmod(rest, 60)
+    return f"{hours}h{minutes:02d}m{secs:02d}s" if hours else f"{minutes}m{secs:02d}s"
+
+
+def status_lines(store: Store, info: repo.CampaignInfo) -> list[str]:
+    """``campaign status``: read from the store alone, so it works from another shell while a run goes on."""
+    lines = [f"{info.name}: {info.status}" + (f" ({info.stop_reason})" if info.stop_reason else "")]
+    if info.owner and info.lease_expires_at:
+        lines.append(f"  held by {info.owner} until {info.lease_expires_at:%Y-%m-%d %H:%M:%S} UTC")
+    last = repo.last_generation(store, info.id)
+    if last is None:
+        lines.append("  no generation yet")
+        return lines
+    counts = repo.trial_counts(store, last.id)
+    limit = info.spec_json.get("stop", {}).get("generations")
+    of = f"/{limit}" if limit else ""
+    lines.append(
+        f"  generation {last.number}{of} ({last.status}): trials {counts.done}/{counts.total} done, "
+        f"{counts.failed} failed, {counts.claimed} claimed"
+    )
+    lines.append(f"  best so far: {_fmt(info.best_fitness)}")
+    elapsed = (repo.utcnow() - info.created_at).total_seconds()
+    lines.append(f"  elapsed since creation: {_duration(elapsed)}")
+    rate = _trial_rate(store, info)
+    if rate and limit:
+        remaining = counts.total - counts.done + max(0, limit - last.number - 1) * last.trials_total
+        lines.append(f"  ETA: {_duration(remaining / rate)} at {rate:.1f} trials/s")
+    return lines
+
+
+def _trial_rate(store: Store, info: repo.CampaignInfo) -> float | None:
+    from sqlalchemy import func, select
+
+    from campaign.store.models import Trial
+
+    with store.read() as session:
+        first, last, n = session.execute(
+            select(func.min(Trial.finished_at), func.max(Trial.finished_at), func.count(Trial.finished_at)).where(
+                Trial.campaign_id == info.id
+            )
+        ).one()
+    if not n or first is None or last is None:
+        return None
+    span = (_dt(last) - _dt(first)).total_seconds()
+    return n / span if span > 0 else None
+
+
+def _dt(value: datetime | str) -> datetime:
+    return datetime.fromisoformat(value) if isinstance(value, str) else value

@@ -1,0 +1,355 @@
+"""The coordinator loop: one campaign from its spec to its stop rule, resumable at any moment.
+
+The store is the only source of truth. Each turn of the loop either continues the open generation it finds
+in the store or asks the strategy for a new one, writes that generation with all its trials in one
+transaction, runs what has no outcome yet, records outcomes in batches, aggregates every individual's
+repeats, tells the strategy the fitness in member order and saves its new state in the transaction that
+closes the generation. Killed at any point, the next run finds the same store and continues from it.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from campaign import seeding
+from campaign.errors import UsageError
+from campaign.executors.base import Executor, Retry
+from campaign.scoring import aggregate
+from campaign.spec import CampaignSpec, blocking_changes
+from campaign.stopping import StopRules, check_stop
+from campaign.store import repository as repo
+from campaign.store.engine import Store, StoreConnectionError
+from campaign.store.repository import CampaignInfo, GenerationResult, Lease, NewIndividual
+from workers.contract import TrialOutcome, TrialSpec
+from workers.tasks import get_task
+
+#: Outcomes are written when this many have arrived, or when FLUSH_SECONDS passed since the last write.
+FLUSH_OUTCOMES = 256
+FLUSH_SECONDS = 0.5
+
+
+class Progress(Protocol):
+    """What the loop reports while it runs; the CLI draws it, tests may record it."""
+
+    def generation_started(self, number: int, total: int, done: int) -> None: ...
+    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None: ...
+    def generation_closed(self, number: int, best: float | None, mean: float | None) -> None: ...
+    def message(self, text: str) -> None: ...
+
+
+class SilentProgress:
+    def generation_started(self, number: int, total: int, done: int) -> None:
+        pass
+
+    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+        pass
+
+    def generation_closed(self, number: int, best: float | None, mean: float | None) -> None:
+        pass
+
+    def message(self, text: str) -> None:
+        pass
+
+
+class Interrupted(Exception):
+    """The run was asked to stop (SIGINT / SIGTERM); what finished is recorded and the lease released."""
+
+    def __init__(self, signal_name: str = "SIGINT") -> None:
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+@dataclass
+class RunResult:
+    campaign: CampaignInfo
+    generations_run: int
+    stop_reason: str | None
+    resumed: bool
+
+
+@dataclass
+class StopFlag:
+    """Set from a signal handler; checked between outcomes."""
+
+    signal_name: str | None = None
+    _event: threading.Event = field(default_factory=threading.Event)
+    on_set: list[Callable[[], None]] = field(default_factory=list)
+
+    def set(self, signal_name: str) -> None:
+        self.signal_name = signal_name
+        self._event.set()
+        for callback in self.on_set:
+            callback()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+
+def versions() -> dict[str, str]:
+    """Versions recorded with a campaign: a trial is reproducible only with the same ones."""
+    found: dict[str, str] = {}
+    for dist in ("gait-campaign", "mujoco", "numpy", "cma", "ray"):
+        try:
+            found[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            found[dist] = "absent"
+    return found
+
+
+def prepare_campaign(store: Store, spec: CampaignSpec) -> tuple[CampaignInfo, bool]:
+    """Find the campaign the spec names (refusing changed specs) or create it; returns (info, resumed)."""
+    info = repo.get_campaign(store, spec.name)
+    if info is not None:
+        changes = blocking_changes(info.spec_json, spec.document)
+        if changes:
+            raise UsageError(
+                f"{spec.source}: campaign {spec.name!r} was created from a different file; changed keys: "
+                f"{', '.join(changes)}. Restore them, or start a new campaign with --name NEW_NAME"
+            )
+        return info, True
+    parent_id = seeded_from = None
+    if spec.start.resolved_kind == "from":
+        parent = repo.require_campaign(store, spec.start.from_ or "")
+        best = repo.best_individual(store, parent.id)
+        if best is None:
+            raise UsageError(f"{spec.source}: start.from: campaign {parent.name!r} has no finished generation yet")
+        parent_id, seeded_from = parent.id, best.id
+    info = repo.create_campaign(
+        store,
+        name=spec.name, description=spec.description, task=spec.task, strategy=spec.strategy_kind,
+        spec_text=spec.text, spec_json=spec.document, spec_hash=spec.spec_hash, seed=spec.seed,
+        versions=versions(), parent_id=parent_id, seeded_from_individual_id=seeded_from,
+    )
+    return info, False
+
+
+class LeaseKeeper:
+    """Renews the lease in the background so a long trial never lets it expire."""
+
+    def __init__(self, store: Store, lease: Lease) -> None:
+        self._store, self._lease = store, lease
+        self._stop = threading.Event()
+        self.error: Exception | None = None
+        self._thread = threading.Thread(target=self._run, name="lease-keeper", daemon=True)
+
+    def __enter__(self) -> LeaseKeeper:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._lease.ttl_s / 3):
+            try:
+                repo.renew_lease(self._store, self._lease)
+            except StoreConnectionError:
+                continue
+            except Exception as exc:  # noqa: BLE001 - surfaced by the loop on its next write
+                self.error = exc
+                return
+
+
+class CampaignRunner:
+    """Runs one campaign against one store with one executor."""
+
+    def __init__(
+        self,
+        store: Store,
+        spec: CampaignSpec,
+        executor: Executor,
+        *,
+        owner: str | None = None,
+        progress: Progress | None = None,
+        stop_flag: StopFlag | None = None,
+        lease_s: float = repo.DEFAULT_LEASE_S,
+        hooks: dict[str, Callable[[], None]] | None = None,
+    ) -> None:
+        self.store = store
+        self.spec = spec
+        self.executor = executor
+        self.owner = owner or repo.default_owner()
+        self.progress = progress or SilentProgress()
+        self.stop_flag = stop_flag or StopFlag()
+        self.lease_s = lease_s
+        self.task = get_task(spec.task)
+        self.strategy = spec.make_strategy()
+        self.rules = StopRules(
+            generations=spec.stop.generations, trials=spec.stop.trials, target=spec.stop.target,
+            patience=spec.stop.patience,
+        )
+        #: Named points where a test may inject a crash (tests/reliability).
+        self.hooks = hooks or {}
+
+    def _hook(self, name: str) -> None:
+        hook = self.hooks.get(name)
+        if hook is not None:
+            hook()
+
+    def run(self) -> RunResult:
+        info, resumed = prepare_campaign(self.store, self.spec)
+        if info.status == "finished":
+            return RunResult(info, 0, info.stop_reason, resumed)
+        lease = repo.acquire_lease(self.store, info.id, self.owner, self.lease_s)
+        self.stop_flag.on_set.append(self.executor.cancel)
+        generations_run = 0
+        try:
+            with LeaseKeeper(self.store, lease) as keeper:
+                reason = None
+                while reason is None:
+                    if keeper.error is not None:
+                        raise keeper.error
+                    reason, ran = self._turn(info, lease)
+                    generations_run += ran
+        except Interrupted:
+            repo.release_lease(self.store, lease, status="stopped")
+            raise
+        except BaseException:
+            _quietly(lambda: repo.release_lease(self.store, lease))
+            raise
+        repo.finish_campaign(self.store, lease, reason)
+        return RunResult(repo.get_campaign_by_id(self.store, info.id), generations_run, reason, resumed)
+
+    # One turn: continue the open generation, or check the stop rules and open a new one.
+    def _turn(self, info: CampaignInfo, lease: Lease) -> tuple[str | None, int]:
+        last = repo.last_generation(self.store, info.id)
+        if last is None or last.status == "closed":
+            state = self.strategy.init(self.spec.space, seeding.strategy_seed(info.seed), self._start(info)) \
+                if last is None else last.state
+            assert state is not None
+            reason = self._stop_reason(info, state)
+            if reason is not None:
+                return reason, 0
+            number = 0 if last is None else last.number + 1
+            candidates, ask_state = self.strategy.ask(state)
+            individuals = [
+                NewIndividual(
+                    member=m,
+                    params={**self.spec.defaults, **c.params},
+                    origin=c.origin,
+                    seeds=[
+                        seeding.trial_seed(
+                            info.seed, number, m, r, common=self.spec.evaluation.common_random_numbers
+                        )
+                        for r in range(self.spec.evaluation.repeats)
+                    ],
+                )
+                for m, c in enumerate(candidates)
+            ]
+            generation_id = repo.create_generation(
+                self.store, lease, number=number, ask_state=ask_state, individuals=individuals
+            )
+            self._hook("generation_written")
+        else:
+            number, generation_id, ask_state = last.number, last.id, last.ask_state
+        self._run_trials(lease, number, generation_id)
+        self._close(lease, number, generation_id, ask_state)
+        return None, 1
+
+    def _start(self, info: CampaignInfo):  # type: ignore[no-untyped-def]
+        parent_best = None
+        if info.seeded_from_individual_id is not None:
+            seeded = repo.get_individual(self.store, info.seeded_from_individual_id)
+            parent_best = seeded.params if seeded is not None else None
+        return self.spec.start_for(parent_best)
+
+    def _stop_reason(self, info: CampaignInfo, state: dict[str, Any]) -> str | None:
+        history = repo.generations(self.store, info.id)
+        reason = check_stop(
+            self.rules,
+            best=[g.best_fitness for g in history],
+            trials=[g.trials_total for g in history],
+        )
+        return reason or self.strategy.stop(state)
+
+    def _trial_spec(self, trial: repo.PendingTrial) -> TrialSpec:
+        limits = {"timeout_s": self.spec.execution.timeout_s} if self.spec.execution.timeout_s else {}
+        return TrialSpec(
+            trial_id=trial.id, task=self.spec.task, params=trial.params, seed=trial.seed,
+            options=self.spec.options, world=self.spec.world, limits=limits, attempt=trial.attempt,
+        )
+
+    def _run_trials(self, lease: Lease, number: int, generation_id: int) -> None:
+        pending = repo.pending_trials(self.store, generation_id)
+        counts = repo.trial_counts(self.store, generation_id)
+        self.progress.generation_started(number, counts.total, counts.done)
+        if not pending:
+            return
+        if self.stop_flag.is_set():
+            raise Interrupted(self.stop_flag.signal_name or "SIGINT")
+        buffer: list[TrialOutcome] = []
+        last_flush = time.monotonic()
+        remaining = {t.id for t in pending}
+        for item in self.executor.run(self._trial_spec(t) for t in pending):
+            if isinstance(item, Retry):
+                self._flush(lease, buffer)
+                repo.bump_attempt(self.store, lease, item.trial_id, item.attempt)
+                last_flush = time.monotonic()
+                continue
+            buffer.append(item)
+            remaining.discard(item.trial_id)
+            if len(buffer) >= FLUSH_OUTCOMES or time.monotonic() - last_flush >= FLUSH_SECONDS:
+                self._flush(lease, buffer)
+                last_flush = time.monotonic()
+            if self.stop_flag.is_set():
+                break
+        self._flush(lease, buffer)
+        if self.stop_flag.is_set():
+            raise Interrupted(self.stop_flag.signal_name or "SIGINT")
+        if remaining:
+            raise RuntimeError(f"executor {self.executor.name} returned without outcomes for {len(remaining)} trials")
+
+    def _flush(self, lease: Lease, buffer: list[TrialOutcome]) -> None:
+        if not buffer:
+            return
+        self._hook("before_outcome_commit")
+        repo.record_outcomes(
+            self.store, lease, buffer, self.task.failure_score, during=lambda: self._hook("inside_outcome_commit")
+        )
+        self._hook("after_outcome_commit")
+        self.progress.trials_recorded(list(buffer))
+        buffer.clear()
+
+    def _close(self, lease: Lease, number: int, generation_id: int, ask_state: dict[str, Any]) -> None:
+        scores = repo.trial_scores(self.store, generation_id)
+        members = sorted(scores)
+        fitness: dict[int, float] = {}
+        successes: dict[int, int] = {}
+        failures = 0
+        for m in members:
+            rows = scores[m]
+            values = [s if s is not None and math.isfinite(s) else self.task.failure_score for _, _, s, _ in rows]
+            flags = [ok for _, _, _, ok in rows]
+            fitness[m] = aggregate(self.spec.evaluation.aggregate, values, flags)
+            successes[m] = sum(flags)
+            failures += sum(1 for _, status, _, _ in rows if status != "ok")
+        self._hook("before_tell")
+        state = self.strategy.tell(ask_state, [fitness[m] for m in members])
+        self._hook("after_tell")
+        repo.close_generation(
+            self.store, lease, generation_id,
+            GenerationResult(
+                fitness=fitness, successes=successes, state=state,
+                trials_done=sum(len(r) for r in scores.values()), failures=failures,
+            ),
+            during=lambda: self._hook("inside_close"),
+        )
+        self._hook("generation_closed")
+        values = list(fitness.values())
+        self.progress.generation_closed(
+            number, max(values) if values else None, sum(values) / len(values) if values else None
+        )
+
+
+def _quietly(action: Callable[[], None]) -> None:
+    try:
+        action()
+    except Exception:  # noqa: BLE001 - best effort while another error propagates
+        pass

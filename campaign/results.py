@@ -1,0 +1,293 @@
+"""A store read as pandas DataFrames: campaigns, generations, individuals and trials.
+
+``results.open(url)`` never creates or changes a store. Column names in every frame:
+
+- ``campaign`` is the campaign's name, ``generation`` the generation number, ``member`` and ``repeat`` the
+  individual's and the trial's place in it; ``campaign_id``, ``generation_id``, ``individual_id`` and
+  ``trial_id`` are the store's row ids, for joining frames.
+- ``param.<name>`` is one parameter of the individual (on its trials too), ``metric.<name>`` one metric of
+  a trial, ``version.<name>`` one entry of a campaign's recorded versions.
+- Every other column keeps its name in the store (``fitness``, ``status``, ``sim_seconds``, ...).
+  Timestamps are UTC (``datetime64[us, UTC]``); nullable integers and booleans are pandas' ``Int64`` and
+  ``boolean``; a missing float is NaN.
+
+Each frame comes from single-table selects on indexed columns; JSON is decoded once per row and spread into
+columns from plain lists, so a million trials read in seconds and one generation in milliseconds.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Self
+
+import numpy as np
+import pandas as pd
+from sqlalchemy import (
+    Boolean,
+    ColumnElement,
+    DateTime,
+    Float,
+    Integer,
+    String,
+    Text,
+    cast,
+    select,
+    text,
+    type_coerce,
+)
+from sqlalchemy.orm import InstrumentedAttribute, Session
+
+from campaign.errors import UsageError
+from campaign.store.engine import Store, open_store
+from campaign.store.models import Campaign, Generation, Individual, Trial
+
+__all__ = ["Results", "open"]
+
+Columns = dict[str, Any]
+TIMESTAMP = "datetime64[us, UTC]"
+Attribute = InstrumentedAttribute[Any]
+
+# Frame column -> store column, in frame order, for each table. The child tables get ``campaign`` (and
+# ``generation``, and ``member`` on trials) looked up from their ids.
+TABLE_COLUMNS: dict[str, dict[str, Attribute]] = {
+    "campaigns": {
+        "campaign": Campaign.name, "campaign_id": Campaign.id, "description": Campaign.description,
+        "parent_id": Campaign.parent_id, "seeded_from_individual_id": Campaign.seeded_from_individual_id,
+        "task": Campaign.task, "strategy": Campaign.strategy, "seed": Campaign.seed, "status": Campaign.status,
+        "stop_reason": Campaign.stop_reason, "best_fitness": Campaign.best_fitness,
+        "best_individual_id": Campaign.best_individual_id, "owner": Campaign.owner, "epoch": Campaign.epoch,
+        "lease_expires_at": Campaign.lease_expires_at, "created_at": Campaign.created_at,
+        "updated_at": Campaign.updated_at, "finished_at": Campaign.finished_at,
+        "spec_hash": Campaign.spec_hash, "spec_text": Campaign.spec_text,
+    },
+    "generations": {
+        "generation": Generation.number, "status": Generation.status, "population": Generation.population,
+        "trials_total": Generation.trials_total, "trials_done": Generation.trials_done,
+        "successes": Generation.successes, "failures": Generation.failures,
+        "best_fitness": Generation.best_fitness, "mean_fitness": Generation.mean_fitness,
+        "best_individual_id": Generation.best_individual_id, "created_at": Generation.created_at,
+        "closed_at": Generation.closed_at, "generation_id": Generation.id, "campaign_id": Generation.campaign_id,
+    },
+    "individuals": {
+        "member": Individual.member, "origin": Individual.origin, "status": Individual.status,
+        "fitness": Individual.fitness, "successes": Individual.successes, "repeats": Individual.repeats,
+        "individual_id": Individual.id, "generation_id": Individual.generation_id,
+        "campaign_id": Individual.campaign_id,
+    },
+    "trials": {
+        "repeat": Trial.repeat, "seed": Trial.seed, "status": Trial.status, "attempt": Trial.attempt,
+        "fitness": Trial.fitness, "score": Trial.score, "success": Trial.success, "falls": Trial.falls,
+        "error": Trial.error, "sim_seconds": Trial.sim_seconds, "wall_seconds": Trial.wall_seconds,
+        "started_at": Trial.started_at, "finished_at": Trial.finished_at, "lease_owner": Trial.lease_owner,
+        "lease_expires_at": Trial.lease_expires_at, "trial_id": Trial.id, "individual_id": Trial.individual_id,
+        "generation_id": Trial.generation_id, "campaign_id": Trial.campaign_id,
+    },
+}
+
+#: Each table's JSON columns and the prefix their keys get as columns ("": kept only as text, by export).
+JSON_COLUMNS: dict[str, dict[str, tuple[Attribute, str]]] = {
+    "campaigns": {"versions": (Campaign.versions, "version."), "spec_json": (Campaign.spec_json, "")},
+    "generations": {"ask_state": (Generation.ask_state, ""), "state": (Generation.state, "")},
+    "individuals": {"params": (Individual.params, "param.")},
+    "trials": {"metrics": (Trial.metrics, "metric.")},
+}
+
+#: Columns a frame adds to the table's own, looked up from its ids (export lists them as derived).
+LOOKED_UP = {
+    "campaigns": ["parent"],
+    "generations": ["campaign"],
+    "individuals": ["campaign", "generation"],
+    "trials": ["campaign", "generation", "member", "param.*"],
+}
+
+
+def open(url: str | None = None) -> Results:
+    """Open the store at ``url`` (else ``CAMPAIGN_STORE``, else ``campaigns.db``) for reading only."""
+    return Results(open_store(url, create=False))
+
+
+class Results:
+    """DataFrames of one store. Filters: ``name`` (a campaign's name) and ``generation`` (a number)."""
+
+    def __init__(self, store: Store) -> None:
+        self.store = store
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.store.dispose()
+
+    def campaigns(self) -> pd.DataFrame:
+        """One row per campaign, with ``parent`` (the parent campaign's name) and ``version.*``."""
+        return self.frame("campaigns")
+
+    def generations(self, name: str | None = None) -> pd.DataFrame:
+        """One row per generation with the summary stored when it closed (what ``campaign show`` prints)."""
+        return self.frame("generations", name)
+
+    def individuals(self, name: str | None = None, generation: int | None = None) -> pd.DataFrame:
+        """One row per individual, its parameters as ``param.*`` columns."""
+        return self.frame("individuals", name, generation)
+
+    def trials(self, name: str | None = None, generation: int | None = None) -> pd.DataFrame:
+        """One row per trial, with its individual's ``member`` and ``param.*`` and its own ``metric.*``."""
+        return self.frame("trials", name, generation)
+
+    def sql(self, query: str, **params: Any) -> pd.DataFrame:
+        """Any SELECT (the views included) with ``:name`` parameters; anything it changes is rolled back."""
+        with self.store.read() as session:
+            return pd.read_sql(text(query), session.connection(), params=params)
+
+    def frame(
+        self, table: str, name: str | None = None, generation: int | None = None, *, json_text: bool = False
+    ) -> pd.DataFrame:
+        """The frame of ``table``; ``json_text`` also keeps each JSON column as its stored text (export)."""
+        if table not in TABLE_COLUMNS:
+            raise UsageError(f"no table {table!r}; tables: {', '.join(TABLE_COLUMNS)}")
+        with self.store.read() as session:
+            return _Reader(session, json_text).frame(table, name, generation)
+
+
+class _Reader:
+    """Builds one frame inside one read transaction, so its lookups and rows agree."""
+
+    def __init__(self, session: Session, json_text: bool) -> None:
+        self.session = session
+        self.json_text = json_text
+        self.sqlite = session.get_bind().dialect.name == "sqlite"
+        self.names: dict[int, str] = dict(session.execute(select(Campaign.id, Campaign.name)).all())
+
+    def frame(self, table: str, name: str | None, generation: int | None) -> pd.DataFrame:
+        campaign_id = self._campaign_id(name)
+        if table == "campaigns":
+            where = [] if campaign_id is None else [Campaign.id == campaign_id]
+            columns = self._fetch(TABLE_COLUMNS[table], JSON_COLUMNS[table], where, self.json_text)
+            columns["parent"] = [self.names.get(p) for p in columns["parent_id"]]
+            return _dataframe(columns, first=["campaign", "parent"])
+        numbers = self._generation_numbers(campaign_id, generation)
+        model = {"generations": Generation, "individuals": Individual, "trials": Trial}[table]
+        where = _scope(model, campaign_id, list(numbers) if generation is not None else None)
+        columns = self._fetch(TABLE_COLUMNS[table], JSON_COLUMNS[table], where, self.json_text)
+        if table == "trials":
+            columns.update(self._individual_columns(columns["individual_id"], campaign_id, generation, numbers))
+        if table != "generations":
+            columns["generation"] = [numbers[g] for g in columns["generation_id"]]
+        columns["campaign"] = [self.names[c] for c in columns["campaign_id"]]
+        return _dataframe(columns, first=["campaign", "generation", "member"])
+
+    def _campaign_id(self, name: str | None) -> int | None:
+        if name is None:
+            return None
+        for campaign_id, known in self.names.items():
+            if known == name:
+                return campaign_id
+        listed = ", ".join(sorted(self.names.values())) or "none"
+        raise UsageError(f"no campaign named {name!r} in the store (campaigns: {listed})")
+
+    def _generation_numbers(self, campaign_id: int | None, generation: int | None) -> dict[int, int]:
+        """generation id -> number, for the generations in scope."""
+        query = select(Generation.id, Generation.number)
+        if campaign_id is not None:
+            query = query.where(Generation.campaign_id == campaign_id)
+        if generation is not None:
+            query = query.where(Generation.number == generation)
+        return dict(self.session.execute(query).all())
+
+    def _individual_columns(
+        self, individual_ids: Sequence[int], campaign_id: int | None, generation: int | None, numbers: Mapping[int, int]
+    ) -> Columns:
+        """``member`` and ``param.*`` for each trial: read once per individual, spread over its repeats."""
+        where = _scope(Individual, campaign_id, list(numbers) if generation is not None else None)
+        found = self._fetch(
+            {"individual_id": Individual.id, "member": Individual.member},
+            {"params": (Individual.params, "param.")},
+            where,
+            keep_text=False,
+        )
+        at = pd.Index(found.pop("individual_id")).get_indexer(individual_ids)
+        return {key: _take(values, at) for key, values in found.items()}
+
+    def _fetch(
+        self,
+        plain: Mapping[str, Attribute],
+        json_columns: Mapping[str, tuple[Attribute, str]],
+        where: list[ColumnElement[bool]],
+        keep_text: bool,
+    ) -> Columns:
+        """One select; the frame's columns as arrays, each JSON column expanded under its prefix."""
+        selected = [self._readable(column).label(key) for key, column in plain.items()]
+        selected += [cast(column, Text).label(key) for key, (column, _) in json_columns.items()]
+        # Rows in id order: the order they were created in, (generation, member, repeat) for trials.
+        order = next(iter(plain.values())).class_.id
+        rows = self.session.execute(select(*selected).where(*where).order_by(order)).all()
+        values = list(zip(*rows, strict=True)) if rows else [()] * len(selected)
+        columns: Columns = {
+            key: _converter(column)(values[offset]) for offset, (key, column) in enumerate(plain.items())
+        }
+        for offset, (key, (_, prefix)) in enumerate(json_columns.items(), start=len(plain)):
+            if keep_text:
+                columns[key] = list(values[offset])
+            if prefix:
+                columns.update(_expand([_loads(v) for v in values[offset]], prefix))
+        return columns
+
+    def _readable(self, column: Attribute) -> ColumnElement[Any]:
+        # SQLite keeps timestamps as text: one vectorised parse beats building a datetime per value.
+        if self.sqlite and isinstance(column.type, DateTime):
+            return type_coerce(column, String)
+        return column
+
+
+def _scope(model: Any, campaign_id: int | None, generation_ids: list[int] | None) -> list[ColumnElement[bool]]:
+    """The WHERE clause for rows of ``model``: by generation ids when a generation was asked for."""
+    if generation_ids is not None:
+        return [model.generation_id.in_(generation_ids)]
+    return [] if campaign_id is None else [model.campaign_id == campaign_id]
+
+
+def _loads(value: str | None) -> Any:
+    return None if value is None else json.loads(value)
+
+
+def _expand(documents: list[Any], prefix: str) -> Columns:
+    """JSON objects -> one list per key (in first-seen order), None where a document lacks that key."""
+    keys: dict[str, None] = {}
+    for shape in dict.fromkeys(tuple(d) for d in documents if isinstance(d, dict)):
+        keys.update(dict.fromkeys(shape))
+    rows = [d if isinstance(d, dict) else {} for d in documents]
+    return {f"{prefix}{key}": [row.get(key) for row in rows] for key in keys}
+
+
+def _take(values: list[Any], at: np.ndarray) -> list[Any]:
+    """``values[at]``, with None where ``at`` is -1 (a trial whose individual was not read)."""
+    array = np.empty(len(values) + 1, dtype=object)
+    array[:-1] = values
+    return array[at].tolist()
+
+
+def _converter(column: Attribute) -> Callable[[Sequence[Any]], Any]:
+    """How the values of one store column become a frame column of the right dtype."""
+    kind, nullable = column.type, column.expression.nullable
+    if isinstance(kind, DateTime):
+        return lambda values: pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601").astype(TIMESTAMP).array
+    if isinstance(kind, Boolean):
+        return lambda values: pd.array(list(values), dtype="boolean")
+    if isinstance(kind, Integer):
+        if nullable:
+            return lambda values: pd.array(list(values), dtype="Int64")
+        return lambda values: np.asarray(values, dtype=np.int64)
+    if isinstance(kind, Float):
+        return lambda values: np.asarray(values, dtype=float)
+    return list
+
+
+def _dataframe(columns: Columns, first: list[str]) -> pd.DataFrame:
+    """A frame with the identifying columns first, then the table's, then the expanded ones."""
+    leading = [c for c in first if c in columns]
+    order = leading + [c for c in columns if c not in leading]
+    return pd.DataFrame({c: columns[c] for c in order})

@@ -1,0 +1,198 @@
+"""Schema versions of a store: create a new store at head, refuse one that is behind, upgrade on request.
+
+The Alembic environment ships inside the installed package (``migrations/``, found through
+``importlib.resources``) and its config is built here in code, so neither a checkout nor an ``alembic.ini``
+is needed at run time. Every migration runs on a connection handed to ``env.py`` inside one write
+transaction of ours: on PostgreSQL under an advisory lock, so two processes that open a new store at once
+take turns; on SQLite with foreign keys off, because a batch migration recreates a table by dropping it and
+with foreign keys on that drop would cascade-delete every row that refers to it.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import shlex
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from alembic import command
+from alembic.config import Config
+from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from alembic.script.revision import RevisionError
+from alembic.util import CommandError
+from sqlalchemy import Connection, Engine, inspect, text
+from sqlalchemy.exc import SQLAlchemyError
+
+from campaign.errors import SchemaBehindError, StoreError, UsageError
+
+#: The tables a campaign store holds. A database with none of them (and no ``alembic_version``) is empty.
+STORE_TABLES = frozenset({"campaigns", "generations", "individuals", "trials"})
+
+#: PostgreSQL advisory lock taken for the length of a migration transaction.
+_SCHEMA_LOCK_KEY = 0x6761_6974_0001
+
+
+def script_location() -> Path:
+    """The ``migrations`` folder of the installed distribution (a wheel ships it as package data)."""
+    path = Path(str(importlib.resources.files("migrations")))
+    if not (path / "env.py").is_file():
+        raise StoreError(f"the migrations are missing from this installation (looked in {path})")
+    return path
+
+
+def alembic_config(connection: Connection | None = None) -> Config:
+    """An Alembic config built in code; ``connection``, if given, is the one ``env.py`` migrates."""
+    config = Config()
+    config.set_main_option("script_location", str(script_location()).replace("%", "%%"))
+    config.set_main_option("path_separator", "os")
+    if connection is not None:
+        config.attributes["connection"] = connection
+    return config
+
+
+def _scripts() -> ScriptDirectory:
+    return ScriptDirectory.from_config(alembic_config())
+
+
+def head_revision() -> str:
+    """The newest schema revision this code knows."""
+    heads = _scripts().get_heads()
+    if len(heads) != 1:
+        raise StoreError(f"the migrations have {len(heads)} heads ({', '.join(heads)}); expected one")
+    return heads[0]
+
+
+def upgrade_command(url: str) -> str:
+    """The shell command that upgrades the store at ``url``, with any password hidden."""
+    return f"campaign db upgrade --store {shlex.quote(_safe(url))}"
+
+
+def _safe(url: str) -> str:
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)
+
+
+@contextmanager
+def migration_connection(engine: Engine) -> Iterator[Connection]:
+    """A connection inside one write transaction, fit for DDL; committed when the block ends cleanly."""
+    with engine.connect() as connection:
+        sqlite = connection.dialect.name == "sqlite"
+        if sqlite:
+            # PRAGMAs are ignored inside a transaction, so these go to the driver before BEGIN.
+            # legacy_alter_table keeps SQLite from re-checking the views in the middle of a batch rename.
+            _sqlite_pragmas(connection, foreign_keys="OFF", legacy_alter_table="ON")
+        try:
+            with connection.begin():
+                if connection.dialect.name == "postgresql":
+                    connection.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _SCHEMA_LOCK_KEY})
+                yield connection
+                if sqlite:
+                    broken = connection.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+                    if broken:
+                        raise StoreError(f"a migration left {len(broken)} broken references, e.g. {broken[0]}")
+        finally:
+            if sqlite:
+                _sqlite_pragmas(connection, foreign_keys="ON", legacy_alter_table="OFF")
+
+
+def _sqlite_pragmas(connection: Connection, **values: str) -> None:
+    driver = connection.connection.driver_connection
+    assert driver is not None
+    for name, value in values.items():
+        driver.execute(f"PRAGMA {name}={value}")
+
+
+def _survey(connection: Connection) -> tuple[set[str], tuple[str, ...]]:
+    """(the store tables present, the revisions recorded in alembic_version)."""
+    tables = STORE_TABLES & set(inspect(connection).get_table_names())
+    revisions = MigrationContext.configure(connection).get_current_heads()
+    return tables, tuple(revisions)
+
+
+def _refuse_unusable(url: str, tables: set[str], revisions: tuple[str, ...]) -> None:
+    """Raise for a store no migration can help: tables without a revision, or a revision from newer code."""
+    if tables and not revisions:
+        raise StoreError(
+            f"store {_safe(url)} holds {', '.join(sorted(tables))} but no schema revision (alembic_version): "
+            "it was not created by campaign; point --store at another database"
+        )
+    scripts = _scripts()
+    for revision in revisions:
+        try:
+            scripts.get_revision(revision)
+        except (RevisionError, CommandError):
+            raise StoreError(
+                f"store {_safe(url)} has schema revision {revision}, which this code does not know (its newest "
+                f"is {head_revision()}): the code is older than the store; install a newer gait-campaign"
+            ) from None
+
+
+def ensure_current(engine: Engine, create: bool) -> None:
+    """Let a store be used only at head: create an empty one (when ``create``), refuse anything else.
+
+    Behind -> SchemaBehindError naming the upgrade command; ahead or foreign -> StoreError; empty and not
+    ``create`` -> UsageError. The first look takes no write lock, so opening a current store stays cheap.
+    """
+    url = engine.url.render_as_string(hide_password=False)
+    with engine.execution_options(store_readonly=True).connect() as connection:
+        tables, revisions = _survey(connection)
+        connection.rollback()
+    if not tables and not revisions:
+        if not create:
+            raise UsageError(f"store {_safe(url)} is empty: start a campaign first, or pass --store URL")
+        with migration_connection(engine) as connection:
+            # Looked at again under the write lock: another process may have created it meanwhile.
+            tables, revisions = _survey(connection)
+            if not tables and not revisions:
+                command.upgrade(alembic_config(connection), "head")
+                return
+    _refuse_unusable(url, tables, revisions)
+    head = head_revision()
+    if revisions != (head,):
+        raise SchemaBehindError(
+            f"store {_safe(url)} has schema revision {', '.join(revisions)}; this code needs {head}.\n"
+            f"Back the store up, then upgrade it with:\n    {upgrade_command(url)}"
+        )
+
+
+def upgrade(url: str | None = None, revision: str = "head") -> tuple[str | None, str | None]:
+    """``campaign db upgrade``: migrate the store to ``revision``; returns (before, after).
+
+    Creates the store when it does not exist yet. Refuses a store made by newer code or by something else.
+    """
+    from campaign.store.engine import open_store
+
+    store = open_store(url, create=True, check_schema=False)
+    try:
+        with migration_connection(store.engine) as connection:
+            tables, before = _survey(connection)
+            _refuse_unusable(store.url, tables, before)
+            command.upgrade(alembic_config(connection), revision)
+            _, after = _survey(connection)
+    except (SQLAlchemyError, CommandError) as exc:
+        raise StoreError(f"cannot upgrade store {_safe(store.url)}: {exc}") from exc
+    finally:
+        store.dispose()
+    return _single(before), _single(after)
+
+
+def current(url: str | None = None) -> str | None:
+    """``campaign db current``: the store's schema revision (None for an empty store). Never creates one."""
+    from campaign.store.engine import open_store
+
+    store = open_store(url, create=False, check_schema=False)
+    try:
+        with store.engine.execution_options(store_readonly=True).connect() as connection:
+            _, revisions = _survey(connection)
+    except SQLAlchemyError as exc:
+        raise StoreError(f"cannot read store {_safe(store.url)}: {exc}") from exc
+    finally:
+        store.dispose()
+    return _single(revisions)
+
+
+def _single(revisions: tuple[str, ...]) -> str | None:
+    return ", ".join(revisions) if revisions else None

@@ -1,0 +1,317 @@
+"""CMA-ES through pycma (``cma``), with a plain-JSON state that resumes exactly.
+
+pycma's objects are not JSON, and a pickle in a shared store would execute code on load. So the state holds
+only what rebuilds the optimiser: pycma's constructor arguments (x0, sigma0, options with the seed) and, per
+finished generation, the fitness told and a digest of the candidates asked. Rebuilding means constructing
+``CMAEvolutionStrategy`` again and replaying ``ask``/``tell``/``stop`` generation by generation, which yields
+bit-identical candidates because pycma is deterministic given its seed. The digests prove it on every
+replay: a pycma that replays differently (another version) is refused instead of silently drifting.
+
+Replay costs about one ask+tell per past generation, so a live optimiser is cached in this process, keyed by
+a digest chained over the configuration and every generation's fitness; a cache hit (the normal case inside
+one coordinator) costs one ask or tell, a miss (after a resume) one replay.
+
+pycma samples from numpy's *global* RNG, which it seeds from its ``seed`` option. Each live optimiser keeps
+its own copy of that global state and every pycma call runs with it swapped in (``_isolated``), so other
+code's use of ``np.random`` neither disturbs nor is disturbed by a campaign, and interleaved campaigns in one
+process give the same candidates as separate ones.
+
+Mapping onto pycma (what the direct-use test reproduces): ``x0`` is the start's centre (``around``) or a point
+drawn uniformly within the bounds by ``np.random.default_rng(seed)`` (``uniform``); ``sigma0`` is a fraction
+of each bound's width, passed as pycma ``sigma0`` with option ``CMA_stds`` = the widths; ``bounds`` are the
+space's bounds (pycma's default BoundTransform, so every candidate is inside); ``popsize`` is ``population``
+(default pycma's 4 + int(3 ln n)); ``seed`` is the campaign seed when it lies in [1, 2**32), else
+``seed % (2**32 - 1) + 1``. With ``include_center`` the centre is injected (``force=True``) as member 0 of
+the first generation. pycma minimises, so it is told ``-fitness``; non-finite fitness follows the package
+policy (``finite_stand_ins``). pycma's own termination criteria (tolfun, tolx, ...) end the campaign when
+``pycma_stop`` is true (the default); their thresholds are pycma options.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import threading
+import warnings
+from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from campaign.strategies.base import (
+    Candidate,
+    Space,
+    Start,
+    Strategy,
+    StrategyError,
+    StrategySettings,
+    check_fitness,
+    finite_stand_ins,
+    setting_error,
+)
+from campaign.strategies.starts import center_vector, check_start
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # pycma warns at import when matplotlib is missing; we never plot
+    import cma
+
+#: pycma options that this module sets itself, and why the user may not.
+CONTROLLED_OPTIONS = {
+    "seed": "it comes from the campaign seed",
+    "popsize": "use strategy.population",
+    "bounds": "the bounds come from the task's parameter space",
+    "CMA_stds": "per-coordinate scales are the bound widths (use strategy.sigma0)",
+    "BoundaryHandler": "BoundTransform keeps every candidate inside the bounds",
+    "randn": "replacing pycma's sampler would break the exact replay",
+    "verbose": "pycma must not print or write files",
+    "verb_log": "pycma must not print or write files",
+    "verb_disp": "pycma must not print or write files",
+    "verb_filenameprefix": "pycma must not print or write files",
+    "termination_callback": "a callback is not plain data",
+}
+#: Live optimisers kept in this process (least recently used dropped first).
+LIVE_CACHE_SIZE = 32
+UNIFORM_SIGMA0 = 0.25
+
+
+class CMAESSettings(StrategySettings):
+    """``[strategy]`` for ``kind = "cmaes"``."""
+
+    population: int | None = Field(None, ge=2, description="popsize; default 4 + int(3 ln n)")
+    sigma0: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="initial step, fraction of each width; default the start's spread "
+        f"for an 'around' start, {UNIFORM_SIGMA0} for 'uniform'",
+    )
+    pycma_stop: bool = Field(True, description="end the campaign when pycma's termination criteria fire")
+    options: dict[str, Any] = Field(
+        default_factory=dict, description="further pycma options (cma.CMAOptions)"
+    )
+
+    @field_validator("options")
+    @classmethod
+    def _known_options(cls, options: dict[str, Any]) -> dict[str, Any]:
+        known = cma.CMAOptions()
+        for key, value in options.items():
+            if key in CONTROLLED_OPTIONS:
+                raise setting_error([key], f"set by gait-campaign: {CONTROLLED_OPTIONS[key]}")
+            if key not in known:
+                raise setting_error([key], "not a pycma option (see cma.CMAOptions())")
+            try:
+                json.dumps(value, allow_nan=False)
+            except (TypeError, ValueError):
+                raise setting_error([key], "must be plain data (a number, string, list or table)")
+        return options
+
+
+@dataclass
+class _Live:
+    """One pycma optimiser in memory, its own copy of numpy's global RNG state, and its asked solutions."""
+
+    es: Any = None
+    rng: Any = None
+    asked: list[np.ndarray] | None = None
+
+
+_LOCK = threading.RLock()
+_CACHE: OrderedDict[str, _Live] = OrderedDict()
+
+
+def clear_live_cache() -> None:
+    """Forget every live optimiser: the next call replays from the state, as a new process would."""
+    with _LOCK:
+        _CACHE.clear()
+
+
+class CMAES(Strategy):
+    """``cmaes``: see the module docstring."""
+
+    kind = "cmaes"
+    Settings = CMAESSettings
+
+    def init(self, space: Space, seed: int, start: Start) -> dict[str, Any]:
+        check_start(space, start)
+        s: CMAESSettings = self.settings
+        population = s.population if s.population is not None else 4 + int(3 * math.log(space.dim))
+        if start.kind == "around":
+            x0 = center_vector(space, start)
+            sigma0 = s.sigma0 if s.sigma0 is not None else float(start.spread)
+        else:
+            x0 = np.random.default_rng(seed).uniform(space.lows, space.highs)
+            sigma0 = s.sigma0 if s.sigma0 is not None else UNIFORM_SIGMA0
+        options = {
+            **s.options,
+            "seed": pycma_seed(seed),
+            "popsize": population,
+            "bounds": [space.lows.tolist(), space.highs.tolist()],
+            "CMA_stds": space.widths.tolist(),
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+        }
+        config = {
+            "x0": x0.tolist(),
+            "sigma0": float(sigma0),
+            "options": options,
+            "inject_center": bool(start.kind == "around" and start.include_center),
+            "center_origin": start.center_origin,
+        }
+        return {
+            "kind": self.kind,
+            "space": space.to_json(),
+            "pycma": cma.__version__,
+            **config,
+            "history": [],
+            "asked": [],
+            "pending": None,
+            "digest": _digest(json.dumps(config, sort_keys=True)),
+            "pycma_stop": {},
+        }
+
+    def ask(self, state: dict[str, Any]) -> tuple[list[Candidate], dict[str, Any]]:
+        _expect(state, pending=False)
+        live = _asked(state)
+        space = Space.from_json(state["space"])
+        solutions = np.clip(np.array(live.asked, dtype=float), space.lows, space.highs)
+        origins = ["sampled"] * len(solutions)
+        if state["inject_center"] and not state["history"]:
+            origins[0] = state["center_origin"]
+        candidates = [Candidate(space.to_params(x), o) for x, o in zip(solutions, origins, strict=True)]
+        return candidates, dict(state, pending=_solutions_digest(live.asked))
+
+    def tell(self, state: dict[str, Any], fitness: list[float]) -> dict[str, Any]:
+        _expect(state, pending=True)
+        values = finite_stand_ins(check_fitness(fitness, state["options"]["popsize"]))
+        live = _asked(state, pop=True)
+        if _solutions_digest(live.asked) != state["pending"]:
+            raise StrategyError("cmaes: the replayed candidates differ from the ones asked (pycma changed?)")
+        stop = _tell(live, values)
+        digest = _digest(state["digest"] + json.dumps(values))
+        _remember(digest, live)
+        return dict(
+            state,
+            history=[*state["history"], values],
+            asked=[*state["asked"], state["pending"]],
+            pending=None,
+            digest=digest,
+            pycma_stop=stop,
+        )
+
+    def stop(self, state: dict[str, Any]) -> str | None:
+        if not self.settings.pycma_stop or not state["pycma_stop"] or state["pending"] is not None:
+            return None
+        reasons = ", ".join(f"{key}={value}" for key, value in sorted(state["pycma_stop"].items()))
+        return f"cmaes: pycma's termination criteria fired ({reasons})"
+
+    def population(self, state: dict[str, Any]) -> int:
+        return int(state["options"]["popsize"])
+
+
+def pycma_seed(seed: int) -> int:
+    """pycma seeds ``np.random.seed`` (0 .. 2**32 - 1) and treats 0 as "use the clock", so map into [1, 2**32)."""
+    return seed if 1 <= seed < 2**32 else seed % (2**32 - 1) + 1
+
+
+def _asked(state: dict[str, Any], pop: bool = False) -> _Live:
+    """The live optimiser that has asked the next generation (cached, else rebuilt and asked once)."""
+    key = state["digest"] + "/asked"
+    with _LOCK:
+        live = _CACHE.pop(key, None)
+        if live is None:
+            live = _CACHE.pop(state["digest"], None) or _replay(state)
+            with _isolated(live):
+                live.asked = live.es.ask()
+        if not pop:
+            _remember(key, live)
+        return live
+
+
+def _replay(state: dict[str, Any]) -> _Live:
+    """A new optimiser with every finished generation of ``state`` asked, told and stop-checked again."""
+    if state["pycma"] != cma.__version__:
+        warnings.warn(
+            f"cmaes: state written with pycma {state['pycma']}, replaying with {cma.__version__}",
+            stacklevel=3,
+        )
+    live = _Live()
+    with _isolated(live):
+        live.es = cma.CMAEvolutionStrategy(
+            state["x0"], state["sigma0"], json.loads(json.dumps(state["options"]))
+        )
+        if state["inject_center"]:
+            live.es.inject([live.es.boundary_handler.inverse(np.array(state["x0"]))], force=True)
+    for number, (values, expected) in enumerate(zip(state["history"], state["asked"], strict=True)):
+        with _isolated(live):
+            live.asked = live.es.ask()
+        if _solutions_digest(live.asked) != expected:
+            raise StrategyError(
+                f"cmaes: replaying generation {number} with pycma {cma.__version__} gives other candidates than "
+                f"pycma {state['pycma']} did; resume with the pycma version that ran the campaign"
+            )
+        _tell(live, values)
+    return live
+
+
+def _tell(live: _Live, values: list[float]) -> dict[str, Any]:
+    """Tell pycma (it minimises) and return its termination dictionary as plain data."""
+    with _isolated(live):
+        live.es.tell(live.asked, [-v for v in values])
+        stop = live.es.stop()
+    live.asked = None
+    return {str(key): _plain(value) for key, value in stop.items()}
+
+
+def _remember(key: str, live: _Live) -> None:
+    with _LOCK:
+        _CACHE[key] = live
+        _CACHE.move_to_end(key)
+        while len(_CACHE) > LIVE_CACHE_SIZE:
+            _CACHE.popitem(last=False)
+
+
+@contextmanager
+def _isolated(live: _Live) -> Iterator[None]:
+    """Run pycma with ``live``'s own copy of numpy's global RNG state, restoring the caller's afterwards."""
+    with _LOCK:
+        outer = np.random.get_state()
+        if live.rng is not None:
+            np.random.set_state(live.rng)
+        try:
+            yield
+        finally:
+            live.rng = np.random.get_state()
+            np.random.set_state(outer)
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _solutions_digest(solutions: list[np.ndarray]) -> str:
+    return hashlib.sha256(np.ascontiguousarray(solutions, dtype=float).tobytes()).hexdigest()[:16]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (bool, int, str)) or value is None:
+        return value
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return number if math.isfinite(number) else str(number)
+
+
+def _expect(state: dict[str, Any], *, pending: bool) -> None:
+    if state.get("kind") != CMAES.kind:
+        raise StrategyError(f"not a cmaes state (kind {state.get('kind')!r})")
+    if pending and state["pending"] is None:
+        raise StrategyError("tell without a pending ask")
+    if not pending and state["pending"] is not None:
+        raise StrategyError("ask while the previous generation still waits for tell")

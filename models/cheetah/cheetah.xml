@@ -1,0 +1,201 @@
+<!--
+  EPFL "Cheetah" (2008) quadruped, after the Webots model of seed report 001, section 4.
+  Written for this project from the numbers in models/cheetah/README.md (which tags every value as
+  sourced, derived or estimated); no file of another model was used.
+
+  Frame: x forward, y left, z up; the robot starts facing +x. Leg order of the CPG: LF, RF, LH, RH.
+
+  Each leg is a three-segment pantograph: thigh (segment 1), shank (segment 2, the report's two-part
+  second segment), cannon (segment 3) and a passive foot.
+    hip    servo joint, positive = leg swung forward (protraction)
+    knee   passive; positive = flexion (the leg shortens); range 0 = full extension (the spring's stop)
+    ankle  coupled to the knee by an equality constraint, ankle = -knee, which keeps segment 3
+           parallel to segment 1 (the pantograph's parallel bar, without its closed loop)
+    foot   passive hinge with spring, damping and stops (the report's "non-actuated servos")
+  The leg spring is a spatial tendon across the knee, from the thigh to the ankle: flexing the knee
+  shortens it, so it pushes the leg back to full extension. Its length change is the report's
+  "compression" in metres (0 = relaxed, negative = compressed). The Bowden cable is a pull-only
+  tendon actuator on the same tendon: it can shorten the spring (retract the leg) but never push,
+  so the leg extends only by the spring and the ground may compress it further at any time.
+
+  Stiffness of the springs and the foot friction are set per world by workers/cheetah/model.py;
+  the values below are the report's naive-experiment world (3000 / 5000 N/m, friction 1).
+-->
+<mujoco model="cheetah">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.001" integrator="implicitfast"/>
+  <size memory="2M"/>
+
+  <default>
+    <joint armature="1e-5" damping="0.002"/>
+    <geom contype="1" conaffinity="0" condim="3" friction="1 0.005 0.0001" rgba="0.75 0.75 0.78 1"/>
+    <site size="0.002" rgba="0.9 0.3 0.2 1"/>
+    <equality solref="0.004 1"/>
+    <default class="hip">
+      <!-- RC servo: back-EMF damping = stall torque / no-load speed = 0.95 / 6.3 [E] -->
+      <joint axis="0 -1 0" range="-1.6 1.6" damping="0.15" armature="2e-4"/>
+      <position kp="10" ctrlrange="-1.6 1.6" forcerange="-0.95 0.95"/>
+    </default>
+    <default class="knee">
+      <joint axis="0 1 0" range="0 1.2"/>
+    </default>
+    <default class="ankle">
+      <joint axis="0 1 0" range="-1.2 0"/>
+    </default>
+    <default class="foot">
+      <joint axis="0 1 0" range="-0.35 0.35" stiffness="0.3" damping="0.003"/>
+      <geom type="capsule" size="0.006" priority="1" rgba="0.15 0.15 0.15 1"/>
+    </default>
+    <default class="segment">
+      <geom type="capsule" size="0.005"/>
+    </default>
+    <default class="fore">
+      <tendon stiffness="3000" damping="2"/>
+    </default>
+    <default class="hind">
+      <tendon stiffness="5000" damping="2"/>
+    </default>
+  </default>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.3 0.35" rgb2="0.3 0.35 0.4" width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>
+  </asset>
+
+  <worldbody>
+    <light pos="0 0 2" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="1" friction="1 0.005 0.0001"/>
+
+    <body name="torso" pos="0 0 0.1845">
+      <freejoint name="root"/>
+      <!-- 8 servos + frame + electronics, no battery (tethered) [E] -->
+      <geom name="torso" type="box" size="0.1175 0.04 0.02" mass="0.85" rgba="0.2 0.45 0.8 1"/>
+      <!-- shoulder brackets that lower the (shorter) forelegs so the body stands level; massless visuals -->
+      <geom name="bracket_left" type="box" pos="0.09 0.05 -0.0323" size="0.01 0.006 0.0123" contype="0" mass="0"/>
+      <geom name="bracket_right" type="box" pos="0.09 -0.05 -0.0323" size="0.01 0.006 0.0123" contype="0" mass="0"/>
+      <site name="imu" pos="0 0 0"/>
+
+      <!-- forelegs: segments 0.05 m; u1 = (sin 35, -cos 35), u2 = (-sin 35, -cos 35) -->
+      <body name="LF_thigh" pos="0.09 0.056 -0.04458">
+        <joint name="LF_hip" class="hip"/>
+        <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
+        <site name="LF_spring_top" pos="0.011472 0 -0.016383"/>
+        <body name="LF_shank" pos="0.028679 0 -0.040958">
+          <joint name="LF_knee" class="knee"/>
+          <geom class="segment" fromto="0 0 0 -0.028679 0 -0.040958" mass="0.015"/>
+          <site name="LF_spring_bottom" pos="-0.028679 0 -0.040958"/>
+          <body name="LF_cannon" pos="-0.028679 0 -0.040958">
+            <joint name="LF_ankle" class="ankle"/>
+            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.010"/>
+            <body name="LF_foot" pos="0.028679 0 -0.040958">
+              <joint name="LF_foot" class="foot"/>
+              <geom name="LF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+            </body>
+          </body>
+        </body>
+      </body>
+      <body name="RF_thigh" pos="0.09 -0.056 -0.04458">
+        <joint name="RF_hip" class="hip"/>
+        <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
+        <site name="RF_spring_top" pos="0.011472 0 -0.016383"/>
+        <body name="RF_shank" pos="0.028679 0 -0.040958">
+          <joint name="RF_knee" class="knee"/>
+          <geom class="segment" fromto="0 0 0 -0.028679 0 -0.040958" mass="0.015"/>
+          <site name="RF_spring_bottom" pos="-0.028679 0 -0.040958"/>
+          <body name="RF_cannon" pos="-0.028679 0 -0.040958">
+            <joint name="RF_ankle" class="ankle"/>
+            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.010"/>
+            <body name="RF_foot" pos="0.028679 0 -0.040958">
+              <joint name="RF_foot" class="foot"/>
+              <geom name="RF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <!-- hind legs: segments 0.06 m (20 % longer, report section 7.1) -->
+      <body name="LH_thigh" pos="-0.09 0.056 -0.02">
+        <joint name="LH_hip" class="hip"/>
+        <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
+        <site name="LH_spring_top" pos="0.013766 0 -0.019660"/>
+        <body name="LH_shank" pos="0.034415 0 -0.049149">
+          <joint name="LH_knee" class="knee"/>
+          <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
+          <site name="LH_spring_bottom" pos="-0.034415 0 -0.049149"/>
+          <body name="LH_cannon" pos="-0.034415 0 -0.049149">
+            <joint name="LH_ankle" class="ankle"/>
+            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.010"/>
+            <body name="LH_foot" pos="0.034415 0 -0.049149">
+              <joint name="LH_foot" class="foot"/>
+              <geom name="LH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+            </body>
+          </body>
+        </body>
+      </body>
+      <body name="RH_thigh" pos="-0.09 -0.056 -0.02">
+        <joint name="RH_hip" class="hip"/>
+        <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
+        <site name="RH_spring_top" pos="0.013766 0 -0.019660"/>
+        <body name="RH_shank" pos="0.034415 0 -0.049149">
+          <joint name="RH_knee" class="knee"/>
+          <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
+          <site name="RH_spring_bottom" pos="-0.034415 0 -0.049149"/>
+          <body name="RH_cannon" pos="-0.034415 0 -0.049149">
+            <joint name="RH_ankle" class="ankle"/>
+            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.010"/>
+            <body name="RH_foot" pos="0.034415 0 -0.049149">
+              <joint name="RH_foot" class="foot"/>
+              <geom name="RH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <tendon>
+    <spatial name="LF_spring" class="fore">
+      <site site="LF_spring_top"/>
+      <site site="LF_spring_bottom"/>
+    </spatial>
+    <spatial name="RF_spring" class="fore">
+      <site site="RF_spring_top"/>
+      <site site="RF_spring_bottom"/>
+    </spatial>
+    <spatial name="LH_spring" class="hind">
+      <site site="LH_spring_top"/>
+      <site site="LH_spring_bottom"/>
+    </spatial>
+    <spatial name="RH_spring" class="hind">
+      <site site="RH_spring_top"/>
+      <site site="RH_spring_bottom"/>
+    </spatial>
+  </tendon>
+
+  <equality>
+    <joint name="LF_pantograph" joint1="LF_ankle" joint2="LF_knee" polycoef="0 -1 0 0 0"/>
+    <joint name="RF_pantograph" joint1="RF_ankle" joint2="RF_knee" polycoef="0 -1 0 0 0"/>
+    <joint name="LH_pantograph" joint1="LH_ankle" joint2="LH_knee" polycoef="0 -1 0 0 0"/>
+    <joint name="RH_pantograph" joint1="RH_ankle" joint2="RH_knee" polycoef="0 -1 0 0 0"/>
+  </equality>
+
+  <actuator>
+    <position name="LF_hip" class="hip" joint="LF_hip"/>
+    <position name="RF_hip" class="hip" joint="RF_hip"/>
+    <position name="LH_hip" class="hip" joint="LH_hip"/>
+    <position name="RH_hip" class="hip" joint="RH_hip"/>
+    <!--
+      Bowden cables: ctrl = commanded compression (m, <= 0). Force = kp (ctrl - (L - L0)) - kv dL/dt,
+      clipped to [-95, 0] N: the servo's 0.95 N m on a 10 mm horn [E], pull only. L0 (the spring's
+      relaxed length) is written into biasprm[0] by workers/cheetah/model.py from the compiled model.
+    -->
+    <general name="LF_knee" tendon="LF_spring" ctrlrange="-0.02 0" forcerange="-95 0"
+             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
+    <general name="RF_knee" tendon="RF_spring" ctrlrange="-0.02 0" forcerange="-95 0"
+             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
+    <general name="LH_knee" tendon="LH_spring" ctrlrange="-0.02 0" forcerange="-95 0"
+             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
+    <general name="RH_knee" tendon="RH_spring" ctrlrange="-0.02 0" forcerange="-95 0"
+             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
+  </actuator>
+</mujoco>

@@ -1,0 +1,48 @@
+"""A coordinator that SIGKILLs itself at a named point: run as a subprocess by the reliability tests.
+
+Usage: python crasher.py STORE_URL CAMPAIGN_FILE POINT NTH [inline|ray]
+
+POINT is one of the loop's hook names, or ``inside_tell`` (the middle of the strategy's tell). The process
+kills itself with SIGKILL the NTH time it reaches POINT, exactly as ``kill -9`` from outside would.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+
+def main() -> None:
+    url, path, point, nth = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+    kind = sys.argv[5] if len(sys.argv) > 5 else "inline"
+    from campaign import spec as spec_module
+    from campaign.cli import make_executor
+    from campaign.loop import CampaignRunner
+    from campaign.store.engine import open_store
+
+    calls = {"n": 0}
+
+    def maybe_die() -> None:
+        calls["n"] += 1
+        if calls["n"] == nth:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    spec = spec_module.load(path)
+    store = open_store(url)
+    with make_executor(kind, spec, 2, None, False) as executor:
+        runner = CampaignRunner(store, spec, executor, hooks={point: maybe_die})
+        if point == "inside_tell":
+            tell = runner.strategy.tell
+
+            def dying_tell(state, fitness):  # type: ignore[no-untyped-def]
+                result = tell(state, fitness)
+                maybe_die()
+                return result
+
+            runner.strategy.tell = dying_tell  # type: ignore[method-assign]
+        runner.run()
+
+
+if __name__ == "__main__":
+    main()

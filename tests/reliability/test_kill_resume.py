@@ -1,0 +1,125 @@
+"""kill -9 of the coordinator at named points and at seeded random moments, then a plain restart.
+
+After every restart the final store must equal an uninterrupted run with the same seed (every column but
+timestamps and lease bookkeeping), with no trial duplicated or lost and, on SQLite, integrity_check ok.
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sqlalchemy import create_engine, func, select, text
+
+from campaign.store.models import Trial
+
+HERE = Path(__file__).resolve().parent
+SPEC = """
+[campaign]
+name = "crashy"
+seed = 5
+
+[task]
+name = "bench.sphere"
+dimensions = 3
+noise = 0.02
+delay_s = 0.003
+
+[strategy]
+kind = "es"
+population = 6
+parents = 2
+
+[evaluation]
+repeats = 3
+aggregate = "trimmed_mean"
+
+[stop]
+generations = 4
+
+[execution]
+executor = "inline"
+"""
+EXPECTED_TRIALS = 4 * 6 * 3
+NAMED_POINTS = [
+    ("generation_written", 2),
+    ("inside_outcome_commit", 1),
+    ("inside_outcome_commit", 4),
+    ("after_outcome_commit", 2),
+    ("inside_tell", 2),
+    ("inside_close", 3),
+    ("generation_closed", 1),
+]
+
+
+def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "campaign.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def check_store(url: str) -> None:
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        if url.startswith("sqlite"):
+            assert conn.execute(text("PRAGMA integrity_check")).scalar_one() == "ok"
+        assert conn.execute(select(func.count()).select_from(Trial)).scalar_one() <= EXPECTED_TRIALS
+    engine.dispose()
+
+
+@pytest.fixture
+def campaign_file(tmp_path: Path) -> Path:
+    path = tmp_path / "crashy.toml"
+    path.write_text(SPEC)
+    return path
+
+
+@pytest.fixture
+def reference(tmp_path: Path, campaign_file: Path, snapshot):  # type: ignore[no-untyped-def]
+    url = f"sqlite:///{tmp_path / 'reference.db'}"
+    result = cli("start", str(campaign_file), "--store", url, "--executor", "inline")
+    assert result.returncode == 0, result.stderr
+    return snapshot(url)
+
+
+@pytest.mark.parametrize(("point", "nth"), NAMED_POINTS, ids=[f"{p}-{n}" for p, n in NAMED_POINTS])
+def test_kill_at_named_point_then_restart(point: str, nth: int, store_url: str, campaign_file: Path, reference, snapshot) -> None:  # type: ignore[no-untyped-def]
+    crashed = subprocess.run(
+        [sys.executable, str(HERE / "crasher.py"), store_url, str(campaign_file), point, str(nth)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert crashed.returncode == -signal.SIGKILL, crashed.stderr
+    check_store(store_url)
+    result = cli("start", str(campaign_file), "--store", store_url, "--executor", "inline")
+    assert result.returncode == 0, result.stderr
+    check_store(store_url)
+    assert snapshot(store_url) == reference
+
+
+def test_kill_at_seeded_random_moments(store_url: str, campaign_file: Path, reference, snapshot) -> None:  # type: ignore[no-untyped-def]
+    rng = random.Random(20261213)
+    kills = 0
+    for _ in range(40):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "campaign.cli", "start", str(campaign_file), "--store", store_url,
+             "--executor", "inline"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )
+        if kills < 10:
+            time.sleep(rng.uniform(0.3, 2.5))
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGKILL)
+                kills += 1
+        proc.wait(timeout=120)
+        check_store(store_url)
+        if proc.returncode == 0:
+            break
+        assert proc.returncode == -signal.SIGKILL, proc.stderr.read() if proc.stderr else ""
+    assert kills >= 10
+    assert proc.returncode == 0
+    assert snapshot(store_url) == reference

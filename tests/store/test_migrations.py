@@ -1,0 +1,246 @@
+"""The migrations build exactly the models' schema, and a store at any other revision is refused.
+
+Runs on SQLite and, where a server answers, on PostgreSQL (the ``store_url`` fixture).
+"""
+
+from __future__ import annotations
+
+import shutil
+import textwrap
+from pathlib import Path
+
+import pytest
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from sqlalchemy import Column, Engine, MetaData, String, insert, inspect, select, text
+
+from campaign.errors import SchemaBehindError, StoreError, UsageError
+from campaign.store import migrate
+from campaign.store.engine import create_store_engine, open_store
+from campaign.store.models import Base, Campaign, Trial
+
+VIEWS = {"trials_flat", "generation_summary", "best_individuals"}
+
+
+def _diff(engine: Engine, metadata: MetaData) -> list:
+    with engine.connect() as connection:
+        context = MigrationContext.configure(connection, opts={"compare_type": True})
+        return compare_metadata(context, metadata)
+
+
+def _copy_of_models() -> MetaData:
+    copy = MetaData(naming_convention=Base.metadata.naming_convention)
+    for table in Base.metadata.sorted_tables:
+        table.to_metadata(copy)
+    return copy
+
+
+@pytest.fixture
+def migrated(store_url: str) -> Engine:
+    """A store built by migrating an empty database to head."""
+    before, after = migrate.upgrade(store_url)
+    assert (before, after) == (None, migrate.head_revision())
+    engine = create_store_engine(store_url)
+    yield engine
+    engine.dispose()
+
+
+def test_migrated_schema_equals_the_models(migrated: Engine) -> None:
+    assert _diff(migrated, Base.metadata) == []
+
+
+def test_the_comparison_sees_a_missing_column_index_and_type_change(migrated: Engine) -> None:
+    models = _copy_of_models()
+    trials = models.tables["trials"]
+    trials.append_column(Column("note", String(50)))
+    trials.indexes.discard(next(i for i in trials.indexes if i.name == "ix_trials_generation_id"))
+    models.tables["campaigns"].c.task.type = String(300)
+
+    kinds = sorted(entry[0] if isinstance(entry, tuple) else entry[0][0] for entry in _diff(migrated, models))
+    assert kinds == ["add_column", "modify_type", "remove_index"]
+
+
+def test_views_exist_and_the_schema_has_no_extra_tables(migrated: Engine) -> None:
+    inspector = inspect(migrated)
+    assert set(inspector.get_view_names()) == VIEWS
+    assert set(inspector.get_table_names()) == set(Base.metadata.tables) | {"alembic_version"}
+
+
+def test_downgrade_to_base_removes_everything(migrated: Engine) -> None:
+    with migrate.migration_connection(migrated) as connection:
+        command.downgrade(migrate.alembic_config(connection), "base")
+    inspector = inspect(migrated)
+    assert set(inspector.get_table_names()) == {"alembic_version"}
+    assert inspector.get_view_names() == []
+
+
+def test_a_new_store_is_created_at_head_and_reopened(store_url: str) -> None:
+    open_store(store_url).dispose()
+    assert migrate.current(store_url) == migrate.head_revision()
+    open_store(store_url, create=False).dispose()  # already current: no error, nothing to do
+
+
+def test_an_empty_store_is_not_created_by_a_reader(store_url: str) -> None:
+    engine = create_store_engine(store_url)
+    try:
+        with pytest.raises(UsageError, match="empty"):
+            migrate.ensure_current(engine, create=False)
+        assert inspect(engine).get_table_names() == []
+    finally:
+        engine.dispose()
+
+
+def test_a_missing_sqlite_file_is_not_created_by_a_reader(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'nothing.db'}"
+    with pytest.raises(UsageError):
+        migrate.current(url)
+    assert not (tmp_path / "nothing.db").exists()
+
+
+def test_a_store_from_newer_code_is_refused(migrated: Engine, store_url: str) -> None:
+    with migrated.begin() as connection:
+        connection.execute(text("UPDATE alembic_version SET version_num = 'f00dfeed'"))
+    with pytest.raises(StoreError, match="code is older than the store") as caught:
+        open_store(store_url)
+    assert not isinstance(caught.value, SchemaBehindError)
+    with pytest.raises(StoreError, match="f00dfeed"):
+        migrate.upgrade(store_url)
+
+
+def test_tables_without_a_revision_are_refused(store_url: str) -> None:
+    engine = create_store_engine(store_url)
+    try:
+        with engine.begin() as connection:
+            connection.execute(text("CREATE TABLE campaigns (id INTEGER PRIMARY KEY)"))
+        with pytest.raises(StoreError, match="no schema revision"):
+            migrate.ensure_current(engine, create=True)
+    finally:
+        engine.dispose()
+
+
+# --- a store behind the code ---------------------------------------------------------------------------
+# This code has one revision, so "behind" is made by giving it a newer one: a copy of the shipped
+# migrations plus a revision 0002 that changes the campaigns table in batch mode (on SQLite: recreating it,
+# which drops the old table while trials still refer to it).
+
+NEXT_REVISION = '''
+"""Test only: a revision after the shipped head."""
+
+import sqlalchemy as sa
+from alembic import op
+
+revision = "0002"
+down_revision = "{head}"
+branch_labels = None
+depends_on = None
+
+
+def upgrade() -> None:
+    with op.batch_alter_table("campaigns") as batch:
+        batch.add_column(sa.Column("note", sa.Text(), nullable=True))
+        # SQLite cannot change a column's type: this makes batch mode recreate the table there.
+        batch.alter_column("stop_reason", existing_type=sa.Text(), type_=sa.String(500))
+
+
+def downgrade() -> None:
+    with op.batch_alter_table("campaigns") as batch:
+        batch.alter_column("stop_reason", existing_type=sa.String(500), type_=sa.Text())
+        batch.drop_column("note")
+'''
+
+
+@pytest.fixture
+def newer_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Make ``migrate`` see the shipped migrations plus revision 0002; returns the shipped head."""
+    shipped_head = migrate.head_revision()
+    location = tmp_path / "migrations"
+    shutil.copytree(migrate.script_location(), location, ignore=shutil.ignore_patterns("__pycache__"))
+    (location / "versions" / "0002_test_note.py").write_text(
+        textwrap.dedent(NEXT_REVISION).format(head=shipped_head)
+    )
+    monkeypatch.setattr(migrate, "script_location", lambda: location)
+    return shipped_head
+
+
+def test_a_store_behind_is_refused_with_the_upgrade_command(store_url: str, newer_code: str) -> None:
+    engine = create_store_engine(store_url)
+    try:
+        with migrate.migration_connection(engine) as connection:
+            command.upgrade(migrate.alembic_config(connection), newer_code)
+    finally:
+        engine.dispose()
+
+    with pytest.raises(SchemaBehindError) as caught:
+        open_store(store_url)
+    message = str(caught.value)
+    assert "campaign db upgrade --store" in message
+    assert f"revision {newer_code}" in message and "0002" in message
+    assert caught.value.exit_code == 4
+
+
+def test_the_upgrade_command_hides_the_password() -> None:
+    command_line = migrate.upgrade_command("postgresql+psycopg://ann:s3cret@db.example/campaigns")
+    assert "s3cret" not in command_line
+    assert command_line.startswith("campaign db upgrade --store ")
+    assert "ann:***@db.example/campaigns" in command_line
+
+
+def test_upgrade_brings_a_store_with_rows_to_head_and_keeps_them(store_url: str, newer_code: str) -> None:
+    engine = create_store_engine(store_url)
+    try:
+        with migrate.migration_connection(engine) as connection:
+            command.upgrade(migrate.alembic_config(connection), newer_code)
+            connection.execute(insert(Campaign), [_campaign_values()])
+            campaign_id = connection.scalar(select(Campaign.id))
+            _insert_children(connection, campaign_id)
+    finally:
+        engine.dispose()
+
+    assert migrate.upgrade(store_url) == (newer_code, "0002")
+    store = open_store(store_url)  # now current: accepted
+    try:
+        with store.read() as session:
+            # Recreating campaigns with foreign keys on would have cascade-deleted these.
+            assert session.scalar(select(Trial.id).where(Trial.campaign_id == campaign_id)) is not None
+            note = session.execute(text("SELECT note FROM campaigns")).scalar_one()
+            assert note is None
+            assert session.execute(text("SELECT count(*) FROM trials_flat")).scalar_one() == 1
+    finally:
+        store.dispose()
+
+
+# Core rows for the upgrade test, written at the shipped head before the newer revision exists.
+
+def _campaign_values() -> dict:
+    from datetime import UTC, datetime
+
+    now = datetime.now(UTC)
+    return {
+        "name": "old", "description": "", "task": "bench.sphere", "strategy": "grid", "spec_text": "",
+        "spec_json": {}, "spec_hash": "0" * 64, "seed": 1, "status": "created", "versions": {}, "epoch": 0,
+        "created_at": now, "updated_at": now,
+    }
+
+
+def _insert_children(connection, campaign_id: int) -> None:  # type: ignore[no-untyped-def]
+    from datetime import UTC, datetime
+
+    from campaign.store.models import Generation, Individual
+
+    generation_id = connection.execute(
+        insert(Generation).returning(Generation.id),
+        {"campaign_id": campaign_id, "number": 0, "status": "open", "ask_state": {}, "population": 1,
+         "trials_total": 1, "trials_done": 0, "successes": 0, "failures": 0, "created_at": datetime.now(UTC)},
+    ).scalar_one()
+    individual_id = connection.execute(
+        insert(Individual).returning(Individual.id),
+        {"campaign_id": campaign_id, "generation_id": generation_id, "member": 0, "params": {"x": 1.0},
+         "origin": "sampled", "status": "pending", "successes": 0, "repeats": 1},
+    ).scalar_one()
+    connection.execute(
+        insert(Trial),
+        {"campaign_id": campaign_id, "generation_id": generation_id, "individual_id": individual_id,
+         "repeat": 0, "seed": 5, "status": "pending", "attempt": 0},
+    )
+

@@ -1,0 +1,287 @@
+"""``nao.beacon_walk``: the beacon-to-beacon walk of seed 000, scored by its Eq. 20.
+
+Two beacons stand 4.5 m apart (models/nao/nao.xml). A trial starts 1 m from beacon A facing beacon B and
+ends when the robot's true position enters the 1 m circle around B (a 2.5 m path) or the time limit runs out.
+The walk (Eqs. 1-19, ``walk.py``) runs at the motion rate, the behaviour (``behaviour.py``) at the cognition
+rate. In the simulation world a supervisor puts a fallen robot back upright where it fell and the clock runs
+on, as in the paper; ``getup_time_s`` adds the real robot's get-up time to every fall instead. With
+``end_on_arrival = false`` the rollout goes on to the time limit (the behaviour stops, turns and walks back),
+scored on the first arrival all the same: the benchmark uses it for a full 60 s trial.
+
+Fitness (Eq. 20, v_max = 0.20 m/s): ``progress x v / v_max (+1 if the circle was reached in time)``, with
+progress = (3.5 m - final distance to B) / 2.5 m clipped to [0, 1] and v = progress x 2.5 m / elapsed time.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from typing import Any, ClassVar
+
+import mujoco
+
+from models import model_path
+from workers.nao.behaviour import BeaconBehaviour, BeaconPerception, BehaviourSettings, CommandRamp, State
+from workers.nao.walk import ACTUATOR_NAMES, WalkEngine, WalkParameters, halt_pose
+from workers.physics import check_health, warning_counts
+from workers.tasks.base import Evaluation, Parameter, Task, TaskOptionError, TrialTimeoutError
+
+V_MAX = 0.20
+BEACONS = ((-2.25, 0.0), (2.25, 0.0))
+PATH_LENGTH = 2.5
+START_DISTANCE = 3.5
+MOTION_DT = 0.01
+#: Torso tilt (cosine of the up axis with the vertical) and height below which the robot counts as fallen.
+FALLEN_UPRIGHTNESS = 0.5
+FALLEN_HEIGHT = 0.18
+SETTLE_S = 0.2
+#: Physics health (workers.physics.check_health) is checked after every chunk of this many seconds, before a
+#: fall reset and at the end. MuJoCo's warning counters persist, so nothing is missed between checks.
+HEALTH_CHUNK_S = 0.25
+
+#: Table 1 of seed 000 in order (p0..p12): bounds wide enough that a uniform start mostly fails, and the
+#: hand-tuned base set (README of models/nao and the session report explain how it was found).
+PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("frequency", 0.5, 3.0, 2.0, "p0: gait-cycle frequency of the central clock (Hz)"),
+    Parameter("shift_constant", 0.0, 0.3, 0.06, "p1: c_shift, shifting constant (rad)"),
+    Parameter("shift_forward_gain", 0.0, 1.0, 0.2, "p2: c_shift^f, shifting forward-speed coefficient"),
+    Parameter("shift_strafe_gain", 0.0, 1.0, 0.2, "p3: c_shift^s, shifting strafe-speed coefficient"),
+    Parameter("load_phase", 0.1, 3.0, 0.8, "p4: p_load, phase width of the loading (rad)"),
+    Parameter("short_phase", 0.0, 1.4, 0.6, "p5: p_short, phase difference of the shortening (rad)"),
+    Parameter("short_constant", 0.0, 0.4, 0.15, "p6: c_short, shortening constant"),
+    Parameter("shift_turn_gain", 0.0, 1.0, 0.2, "p7: c_shift^t, shifting turn-speed coefficient"),
+    Parameter("load_constant", 0.0, 0.2, 0.02, "p8: c_load, loading constant"),
+    Parameter("swing_speed", 0.55, 2.0, 1.2, "p9: c_swing, swinging speed"),
+    Parameter("swing_phase", -1.0, 1.0, 0.0, "p10: p_swing, phase difference of shortening and swinging"),
+    Parameter("n_max", 0.8, 1.0, 0.95, "p11: n_max, normalised maximum hip height"),
+    Parameter("n_min", 0.2, 1.0, 0.5, "p12: n_min, inverse proportion for the step height"),
+)
+
+
+class BeaconWalkTask(Task):
+    name = "nao.beacon_walk"
+    failure_score = 0.0
+    option_defaults: ClassVar[dict[str, Any]] = {
+        "time_limit_s": 90.0,
+        "cognition_hz": 20,
+        "forward_command": 0.10,
+        "turn_gain": 0.10,
+        "max_turn_command": 0.05,
+        "bearing_noise": 0.05,
+        "distance_noise": 0.05,
+        "start_yaw_noise": 0.05,
+        "end_on_arrival": True,
+    }
+    world_defaults: ClassVar[dict[str, Any]] = {
+        "floor_friction": 1.0,
+        "supervisor": True,
+        "getup_time_s": 0.0,
+    }
+
+    def __init__(self) -> None:
+        self._models: dict[tuple[tuple[str, Any], ...], mujoco.MjModel] = {}
+
+    def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
+        resolved = super().resolve_options(options)
+        if resolved["time_limit_s"] <= 0:
+            raise TaskOptionError("time_limit_s", "must be positive")
+        if not 1 <= resolved["cognition_hz"] <= 100 or 100 % resolved["cognition_hz"]:
+            raise TaskOptionError("cognition_hz", "must divide the 100 Hz motion rate")
+        return resolved
+
+    def resolve_world(self, world: dict[str, Any]) -> dict[str, Any]:
+        resolved = super().resolve_world(world)
+        if resolved["floor_friction"] <= 0:
+            raise TaskOptionError("world.floor_friction", "must be positive")
+        if resolved["getup_time_s"] < 0:
+            raise TaskOptionError("world.getup_time_s", "must not be negative")
+        return resolved
+
+    def parameters(self, options: dict[str, Any]) -> tuple[Parameter, ...]:
+        return PARAMETERS
+
+    def base_parameters(self) -> dict[str, float]:
+        return {p.name: p.base for p in PARAMETERS}
+
+    def model(self, world: dict[str, Any]) -> mujoco.MjModel:
+        """The compiled model for this world, cached per process."""
+        key = tuple(sorted(world.items()))
+        model = self._models.get(key)
+        if model is None:
+            model = mujoco.MjModel.from_xml_path(str(model_path("nao/nao.xml")))
+            model.geom_friction[model.geom("floor").id, 0] = float(world["floor_friction"])
+            self._models[key] = model
+        return model
+
+    def evaluate(
+        self,
+        params: dict[str, float],
+        *,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+        deadline: float | None,
+    ) -> Evaluation:
+        options = self.resolve_options(options)
+        world = self.resolve_world(world)
+        trial = BeaconTrial(self.model(world), WalkParameters.from_mapping(params), seed, options, world)
+        return trial.run(deadline)
+
+
+class BeaconTrial:
+    """One rollout: the physics, the walk engine, the behaviour and the supervisor."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        params: WalkParameters,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+    ) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.params = params
+        self.options = options
+        self.world = world
+        self.settings = BehaviourSettings(
+            forward_command=float(options["forward_command"]),
+            turn_gain=float(options["turn_gain"]),
+            max_turn_command=float(options["max_turn_command"]),
+            bearing_noise=float(options["bearing_noise"]),
+            distance_noise=float(options["distance_noise"]),
+        )
+        rng = random.Random(seed)
+        self.perception = BeaconPerception(self.settings, rng.getrandbits(32))
+        self.start_yaw = rng.gauss(0.0, float(options["start_yaw_noise"]))
+        self.engine = WalkEngine(params, MOTION_DT)
+        self.behaviour = BeaconBehaviour(self.settings, target=1)
+        self.ramp = CommandRamp(self.settings, MOTION_DT)
+        self.halt = halt_pose(params)
+        self.substeps = max(1, round(MOTION_DT / model.opt.timestep))
+        names = [model.actuator(i).name for i in range(model.nu)]
+        if tuple(names) != ACTUATOR_NAMES:
+            raise RuntimeError(f"actuator order {names} differs from the walk's {ACTUATOR_NAMES}")
+        self._qadr = [model.jnt_qposadr[model.actuator_trnid[i, 0]] for i in range(model.nu)]
+        self._r_hyp = model.jnt_qposadr[model.joint("RHipYawPitch").id]
+        self._sole = model.site("l_sole").id
+        self._torso = model.body("torso").id
+        self.falls = 0
+
+    def place(self, x: float, y: float, yaw: float) -> None:
+        """Stand the robot upright in the halt pose at (x, y, yaw), soles on the floor, at rest."""
+        d = self.data
+        d.qvel[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        d.qpos[0:3] = (x, y, 0.5)
+        d.qpos[3:7] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        for adr, value in zip(self._qadr, self.halt, strict=True):
+            d.qpos[adr] = value
+        d.qpos[self._r_hyp] = self.halt[0]
+        d.ctrl[:] = self.halt
+        mujoco.mj_kinematics(self.model, d)
+        d.qpos[2] = 0.5 - d.site_xpos[self._sole, 2] + 0.001
+        mujoco.mj_forward(self.model, d)
+
+    def pose(self) -> tuple[float, float, float]:
+        q = self.data.qpos
+        yaw = math.atan2(2.0 * (q[3] * q[6] + q[4] * q[5]), 1.0 - 2.0 * (q[5] * q[5] + q[6] * q[6]))
+        return float(q[0]), float(q[1]), yaw
+
+    def run(self, deadline: float | None) -> Evaluation:
+        m, d = self.model, self.data
+        self.place(BEACONS[0][0] + 1.0, BEACONS[0][1], self.start_yaw)
+        before = warning_counts(d)
+        for _ in range(round(SETTLE_S / MOTION_DT)):
+            mujoco.mj_step(m, d, self.substeps)
+        check_health(d, before)
+
+        time_limit = float(self.options["time_limit_s"])
+        getup = float(self.world["getup_time_s"])
+        motion_per_tick = 100 // int(self.options["cognition_hz"])
+        tick_dt = motion_per_tick * MOTION_DT
+        goal_x, goal_y = BEACONS[1]
+        end_on_arrival = bool(self.options["end_on_arrival"])
+        elapsed = 0.0
+        success = False
+        arrival_time = 0.0
+        straight_time = 0.0
+        straight_progress = 0.0
+        distance = math.hypot(d.qpos[0] - goal_x, d.qpos[1] - goal_y)
+        xmat = d.xmat
+        qpos = d.qpos
+        ctrl = d.ctrl
+        engine_step = self.engine.step
+        ramp_step = self.ramp.step
+        substeps = self.substeps
+        torso = self._torso
+        ticks_per_chunk = max(1, round(HEALTH_CHUNK_S / tick_dt))
+        tick = 0
+        while elapsed < time_limit and not (success and end_on_arrival):
+            x, y, yaw = self.pose()
+            sighting = self.perception.see(x, y, yaw, BEACONS[self.behaviour.target])
+            goal = self.behaviour.update(sighting, tick_dt)
+            straight = self.behaviour.state is State.WALK_TO_TARGET
+            tick_start_distance = distance
+            tick_time = 0.0
+            fell = False
+            for _ in range(motion_per_tick):
+                v_fwd, v_strafe, v_turn = ramp_step(goal)
+                ctrl[:] = engine_step(v_fwd, v_strafe, v_turn)
+                mujoco.mj_step(m, d, substeps)
+                tick_time += MOTION_DT
+                if not success:
+                    distance = math.hypot(qpos[0] - goal_x, qpos[1] - goal_y)
+                    if distance <= 1.0:
+                        success = True
+                        arrival_time = elapsed + tick_time
+                        if end_on_arrival:
+                            break
+                if xmat[torso, 8] < FALLEN_UPRIGHTNESS or qpos[2] < FALLEN_HEIGHT:
+                    fell = True
+                    break
+            elapsed += tick_time
+            if straight and not success:
+                straight_time += tick_time
+                straight_progress += tick_start_distance - distance
+            tick += 1
+            if fell or tick % ticks_per_chunk == 0:
+                check_health(d, before)
+            if fell:
+                self.falls += 1
+                x, y, yaw = self.pose()
+                self.place(x, y, yaw)
+                self.engine.reset()
+                self.ramp.reset()
+                self.behaviour.fallen()
+                elapsed += getup
+                if not success:
+                    distance = math.hypot(qpos[0] - goal_x, qpos[1] - goal_y)
+            if deadline is not None and time.monotonic() > deadline:
+                raise TrialTimeoutError(f"nao.beacon_walk ran past its deadline at t={d.time:.1f} s")
+        check_health(d, before)
+        elapsed = arrival_time if success else min(elapsed, time_limit)
+        progress = min(1.0, max(0.0, (START_DISTANCE - distance) / PATH_LENGTH))
+        if success:
+            progress = 1.0
+        task_speed = progress * PATH_LENGTH / elapsed if elapsed > 0 else 0.0
+        fitness = progress * task_speed / V_MAX + (1.0 if success else 0.0)
+        forward_speed = straight_progress / straight_time if straight_time > 0 else 0.0
+        return Evaluation(
+            fitness=fitness,
+            success=success,
+            metrics={
+                "progress": progress,
+                "elapsed_s": elapsed,
+                "task_speed": task_speed,
+                "forward_speed": forward_speed,
+                "falls": float(self.falls),
+                "success": 1.0 if success else 0.0,
+                "final_distance": distance,
+            },
+            sim_seconds=float(d.time),
+        )
+
+
+BEACON_WALK = BeaconWalkTask()

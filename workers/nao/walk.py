@@ -1,0 +1,418 @@
+"""The signal-based omni-directional walk of seed 000 (Gokce & Akin), Eqs. 1-19, at the motion rate.
+
+A central clock drives two leg clocks; four signals (shifting, shortening, swinging, loading) are summed into
+two leg features (leg angle: roll, pitch, yaw; leg extension gamma in [-1, 0]), which Eqs. 18-19 and the knee
+rule turn into the 12 leg joints of the Nao (11 motors: the two HipYawPitch joints share one).
+
+Conventions. ``lid`` = -1 for the left leg, +1 for the right. Angles of the paper's leg features use the
+paper's signs: roll about the trunk's +x (positive moves the foot to the robot's left), pitch positive =
+leg forward (flexion), knee negative = flexed (the paper's theta_knee = -2 acos(n) <= 0), yaw about +z. The
+MuJoCo model (Aldebaran joint axes) has the pitch joints the other way round (HipPitch < 0 swings the leg
+forward, KneePitch > 0 flexes, AnklePitch > 0 drops the toes), so every pitch joint is the paper's value
+negated; roll joints are taken as they are.
+
+Speed commands ``(v_fwd, v_strafe, v_turn)`` are the paper's dimensionless values as they enter the equations:
+``v_fwd`` and ``v_strafe`` are leg-swing amplitudes in radians (Eqs. 10-11), ``v_turn`` a hip-yaw amplitude
+in radians (Eq. 7). Positive ``v_fwd`` walks forward. The behaviour layer chooses their magnitudes.
+
+Interpretations where the printed equations are ambiguous (each also stated next to its equation below):
+
+1. Eq. 2: ``a_shift = c_shift + c_shift^f |v_fwd| + c_shift^s |v_strafe| + c_shift^t |v_turn|``. The print
+   divides by |v_fwd| and |v_strafe| (infinite at zero speed), omits c_shift (p1) and uses c_shift^t twice;
+   Table 1 names a constant and one coefficient per speed component, so every term is a product.
+2. Eqs. 3, 5, 6: the clock arguments (phi_leg + pi/2, phi_leg + 2 p_swing, phi_leg + pi/2 + p_swing) are
+   wrapped to [-pi, pi) before scaling, so every signal is periodic and continuous for any parameter value.
+   This equals the printed form wherever the argument already lies in [-pi, pi) (e.g. Eq. 5 at p_swing = 0).
+3. Eq. 8, third branch: ``b (phi_swing + pi/2) - 1`` (the print has ``b (phi_swing + pi/2 - 1)``), the mirror
+   of the second branch, so theta_swing is continuous at phi_swing = -pi/2.
+4. Eq. 9: ``b = -2 / (2 pi c_swing - pi)``. The print has p_swing; with c_swing the linear return falls by 2
+   over the 2 pi c_swing - pi of phi_swing outside the sine window, i.e. theta_swing is continuous at the
+   clock's wrap (requires c_swing > 1/2).
+5. Eqs. 10-11: the speed components are exchanged (the print drives the roll swing with v_fwd and the pitch
+   swing with v_strafe, which walks sideways when asked to go forward; Eq. 14 confirms that roll is the
+   lateral component, since it carries the shift): ``theta_swing^r = -v_strafe theta_swing``,
+   ``theta_swing^p = v_fwd theta_swing``, signs as printed. So positive v_strafe steps to the robot's right.
+6. Eq. 13: ``gamma_load = -(c_load + 0.5 (1 - cos|v_fwd|)) (cos phi_load + 1)``: the printed
+   ``A cos(phi_load) + 1`` is positive and > 1 and would push n above n_max (the text says gamma is in
+   [-1, 0]); the bracket and the sign of Eq. 4 are used.
+7. Eq. 1, which leg the shift favours: as printed, with roll positive = foot to the left. While the left leg
+   shortens (phi_left = -pi/2) both legs roll by +a_shift, i.e. the trunk moves over the right (stance) foot.
+8. Eq. 7 and the coupled hip: theta_swing^y is each leg's yaw about +z. The Nao has one HipYawPitch motor
+   (left yaw = -q, right yaw = +q for the joint angle q), so it cannot realise two independent yaws. The
+   motor follows the leg whose Eq. 7 offset is zero (sign(v_turn) + lid = 0: the left leg for v_turn > 0),
+   the leg whose yaw is a smooth one-sided bump per cycle: ``q = lid * theta_swing^y`` of that leg.
+   Eqs. 18-19 then rotate with the yaw each leg really gets (-q left, +q right), "theta_hip^y = theta_leg^y".
+9. Knee rule: ``n = n_max + (1 - n_min) gamma`` is clamped to [-1, 1] for acos; every target is finally
+   clipped to its joint range (the real joint stops; the base set stays inside without clipping).
+10. Eqs. 18-19: R is the standard 2-D rotation acting on the (roll, pitch) pair, R^-1 its transpose.
+11. Central clock: p0 is the frequency of the full gait cycle (one step of each leg), in Hz; the walk starts
+   (and restarts after a supervisor reset) at phi_trunk = -pi/2, where both shifts are zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple, dataclass, fields
+
+TWO_PI = 2.0 * math.pi
+HALF_PI = 0.5 * math.pi
+QUARTER_PI = 0.25 * math.pi
+
+LEFT = -1
+RIGHT = 1
+
+#: Actuator order of models/nao/nao.xml: the shared HipYawPitch motor, then each leg from hip to ankle.
+ACTUATOR_NAMES = (
+    "HipYawPitch",
+    "LHipRoll",
+    "LHipPitch",
+    "LKneePitch",
+    "LAnklePitch",
+    "LAnkleRoll",
+    "RHipRoll",
+    "RHipPitch",
+    "RKneePitch",
+    "RAnklePitch",
+    "RAnkleRoll",
+)
+
+#: Joint ranges of the V4/V5 Nao (robots.md A.4), in ACTUATOR_NAMES order.
+JOINT_RANGES: tuple[tuple[float, float], ...] = (
+    (-1.14529, 0.740718),
+    (-0.379435, 0.79046),
+    (-1.53589, 0.48398),
+    (-0.0923279, 2.11255),
+    (-1.18944, 0.922581),
+    (-0.397761, 0.768992),
+    (-0.79046, 0.379435),
+    (-1.53589, 0.48398),
+    (-0.0923279, 2.11255),
+    (-1.1863, 0.932006),
+    (-0.768992, 0.397761),
+)
+
+
+@dataclass(frozen=True)
+class WalkParameters:
+    """The 13 parameters of Table 1 of seed 000, in table order (field i is p_i)."""
+
+    frequency: float  # p0: gait-cycle frequency of the central clock, Hz
+    shift_constant: float  # p1: c_shift
+    shift_forward_gain: float  # p2: c_shift^f
+    shift_strafe_gain: float  # p3: c_shift^s
+    load_phase: float  # p4: p_load, width of the loading window in leg phase (rad)
+    short_phase: float  # p5: p_short, shortening window = pi - 2 p_short (rad)
+    short_constant: float  # p6: c_short
+    shift_turn_gain: float  # p7: c_shift^t
+    load_constant: float  # p8: c_load
+    swing_speed: float  # p9: c_swing
+    swing_phase: float  # p10: p_swing, lead of the swing over the shortening (rad)
+    n_max: float  # p11: normalised leg length at full extension (maximum hip height)
+    n_min: float  # p12: inverse proportion for the step height
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, float]) -> WalkParameters:
+        """Build from a name -> value mapping; accepts the table names ``p0``..``p12`` too."""
+        names = [f.name for f in fields(cls)]
+        resolved: dict[str, float] = {}
+        for index, name in enumerate(names):
+            if name in values:
+                resolved[name] = float(values[name])
+            elif f"p{index}" in values:
+                resolved[name] = float(values[f"p{index}"])
+            else:
+                raise KeyError(f"missing walk parameter {name!r} (p{index})")
+        return cls(**resolved)
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return astuple(self)
+
+
+#: Table 1 symbol of every parameter name, p0..p12.
+TABLE_1 = {f.name: f"p{i}" for i, f in enumerate(fields(WalkParameters))}
+
+
+def wrap(angle: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+def leg_phase(phi_trunk: float, lid: int) -> float:
+    """Leg clock: the central clock shifted by lid x pi/2, so the two legs are pi apart."""
+    return wrap(phi_trunk + lid * HALF_PI)
+
+
+def shift_amplitude(p: WalkParameters, v_fwd: float, v_strafe: float, v_turn: float) -> float:
+    """Eq. 2 (read as products, interpretation 1): a_shift = c + c^f|v_fwd| + c^s|v_strafe| + c^t|v_turn|."""
+    return (
+        p.shift_constant
+        + p.shift_forward_gain * abs(v_fwd)
+        + p.shift_strafe_gain * abs(v_strafe)
+        + p.shift_turn_gain * abs(v_turn)
+    )
+
+
+def shift(phi_leg: float, lid: int, a_shift: float) -> float:
+    """Eq. 1: theta_shift = lid x a_shift x sin(phi_leg), a roll of the leg (interpretation 7)."""
+    return lid * a_shift * math.sin(phi_leg)
+
+
+def short_clock(p: WalkParameters, phi_leg: float) -> float:
+    """Eq. 3: phi_short = 2 pi / (pi - 2 p_short) x (phi_leg + pi/2), the argument wrapped (interp. 2)."""
+    return TWO_PI / (math.pi - 2.0 * p.short_phase) * wrap(phi_leg + HALF_PI)
+
+
+def shortening(p: WalkParameters, phi_short: float, v_fwd: float, v_strafe: float) -> float:
+    """Eq. 4: gamma_short = -(c_short + |(v_fwd, v_strafe)|)(cos phi_short + 1) on [-pi, pi), else 0."""
+    if -math.pi <= phi_short < math.pi:
+        return -(p.short_constant + math.sqrt(v_fwd * v_fwd + v_strafe * v_strafe)) * (
+            math.cos(phi_short) + 1.0
+        )
+    return 0.0
+
+
+def swing_yaw_clock(p: WalkParameters, phi_leg: float) -> float:
+    """Eq. 5: phi_swing^y = (pi/2) / (2 p_swing - pi) x (2 p_swing + phi_leg), the argument wrapped."""
+    return HALF_PI / (2.0 * p.swing_phase - math.pi) * wrap(2.0 * p.swing_phase + phi_leg)
+
+
+def swing_clock(p: WalkParameters, phi_leg: float) -> float:
+    """Eq. 6: phi_swing = c_swing x (phi_leg + pi/2 + p_swing), the argument wrapped (interpretation 2)."""
+    return p.swing_speed * wrap(phi_leg + HALF_PI + p.swing_phase)
+
+
+def swing_yaw(phi_swing_y: float, lid: int, v_turn: float) -> float:
+    """Eq. 7: theta_swing^y = |v_turn| x lid x cos(phi_swing^y - (sign(v_turn) + lid) pi/4)."""
+    if v_turn == 0.0:
+        return 0.0
+    sign = 1.0 if v_turn > 0.0 else -1.0
+    return abs(v_turn) * lid * math.cos(phi_swing_y - (sign + lid) * QUARTER_PI)
+
+
+def swing_slope(p: WalkParameters) -> float:
+    """Eq. 9 with c_swing (interpretation 4): b = -2 / (2 pi c_swing - pi)."""
+    return -2.0 / (TWO_PI * p.swing_speed - math.pi)
+
+
+def swing(phi_swing: float, b: float) -> float:
+    """Eq. 8: sine across [-pi/2, pi/2), a linear return of slope b outside (third branch: interp. 3)."""
+    if -HALF_PI <= phi_swing < HALF_PI:
+        return math.sin(phi_swing)
+    if phi_swing >= HALF_PI:
+        return b * (phi_swing - HALF_PI) + 1.0
+    return b * (phi_swing + HALF_PI) - 1.0
+
+
+def load_clock(p: WalkParameters, phi_leg: float) -> float:
+    """Eq. 12: phi_load = 2 pi / p_load x phi_leg + pi (active for phi_leg in [-p_load, 0))."""
+    return TWO_PI / p.load_phase * phi_leg + math.pi
+
+
+def loading(p: WalkParameters, phi_load: float, v_fwd: float) -> float:
+    """Eq. 13 (interpretation 6): gamma_load = -(c_load + 0.5 (1 - cos|v_fwd|))(cos phi_load + 1), else 0."""
+    if -math.pi <= phi_load < math.pi:
+        return -(p.load_constant + 0.5 * (1.0 - math.cos(abs(v_fwd)))) * (math.cos(phi_load) + 1.0)
+    return 0.0
+
+
+@dataclass(frozen=True)
+class LegFeatures:
+    """Eqs. 14-17 for one leg: leg angle (roll, pitch, yaw) and leg extension gamma."""
+
+    roll: float
+    pitch: float
+    yaw: float
+    extension: float
+
+
+def leg_features(
+    p: WalkParameters, phi_leg: float, lid: int, v_fwd: float, v_strafe: float, v_turn: float
+) -> LegFeatures:
+    """Eqs. 1-17 for one leg at leg phase ``phi_leg``."""
+    theta_shift = shift(phi_leg, lid, shift_amplitude(p, v_fwd, v_strafe, v_turn))
+    gamma_short = shortening(p, short_clock(p, phi_leg), v_fwd, v_strafe)
+    theta_swing = swing(swing_clock(p, phi_leg), swing_slope(p))
+    theta_yaw = swing_yaw(swing_yaw_clock(p, phi_leg), lid, v_turn)
+    gamma_load = loading(p, load_clock(p, phi_leg), v_fwd)
+    # Eqs. 10-11 with the speed components exchanged (interpretation 5), then Eqs. 14-17.
+    return LegFeatures(
+        roll=-v_strafe * theta_swing + theta_shift,
+        pitch=v_fwd * theta_swing,
+        yaw=theta_yaw,
+        extension=gamma_short + gamma_load,
+    )
+
+
+def coupled_hip_yaw_pitch(p: WalkParameters, phi_trunk: float, v_turn: float) -> float:
+    """The one HipYawPitch motor angle q (interpretation 8): lid x theta_swing^y of the turn-side leg."""
+    if v_turn == 0.0:
+        return 0.0
+    lid = LEFT if v_turn > 0.0 else RIGHT
+    return lid * swing_yaw(swing_yaw_clock(p, leg_phase(phi_trunk, lid)), lid, v_turn)
+
+
+def leg_joints(
+    p: WalkParameters, roll: float, pitch: float, extension: float, yaw: float
+) -> tuple[float, float, float, float, float]:
+    """Knee rule and Eqs. 18-19: (HipRoll, HipPitch, KneePitch, AnklePitch, AnkleRoll) in MuJoCo signs.
+
+    ``yaw`` is the yaw this leg really gets from the coupled joint. Unclipped; see ``clip_targets``.
+    """
+    n = p.n_max + (1.0 - p.n_min) * extension
+    n = max(-1.0, min(1.0, n))
+    theta_knee = -2.0 * math.acos(n)
+    half = -0.5 * theta_knee
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    # Eq. 18: (hip_r, hip_p) = (roll, pitch) + R(yaw) (0, -theta_knee / 2).
+    hip_roll = roll - s * half
+    hip_pitch = pitch + c * half
+    # Eq. 19: (ankle_r, ankle_p) = (0, -theta_knee / 2) + R(yaw)^-1 (-roll, -pitch).
+    ankle_roll = -c * roll - s * pitch
+    ankle_pitch = half + s * roll - c * pitch
+    # Paper pitch signs -> Aldebaran/MuJoCo pitch signs (module docstring).
+    return hip_roll, -hip_pitch, -theta_knee, -ankle_pitch, ankle_roll
+
+
+def joint_targets(
+    p: WalkParameters, phi_trunk: float, v_fwd: float, v_strafe: float, v_turn: float
+) -> list[float]:
+    """All 11 motor targets (ACTUATOR_NAMES order, unclipped) at central-clock phase ``phi_trunk``."""
+    q = coupled_hip_yaw_pitch(p, phi_trunk, v_turn)
+    targets = [q]
+    for lid in (LEFT, RIGHT):
+        f = leg_features(p, leg_phase(phi_trunk, lid), lid, v_fwd, v_strafe, v_turn)
+        # Left leg yaw about +z is -q, right +q (LHipYawPitch axis z = -0.707, RHipYawPitch +0.707).
+        targets.extend(leg_joints(p, f.roll, f.pitch, f.extension, lid * q))
+    return targets
+
+
+def clip_targets(targets: list[float]) -> list[float]:
+    """Clip every target to its joint range (robots.md A.4)."""
+    out = []
+    for value, (low, high) in zip(targets, JOINT_RANGES, strict=True):
+        out.append(max(low, min(high, value)))
+    return out
+
+
+def halt_pose(p: WalkParameters) -> list[float]:
+    """The walk's halt pose: every signal zero, legs at the extension n_max, feet flat under the hips."""
+    return clip_targets(joint_targets_static(p))
+
+
+def joint_targets_static(p: WalkParameters) -> list[float]:
+    """Targets with all four signals off (gamma = 0, leg angle 0)."""
+    targets = [0.0]
+    for _lid in (LEFT, RIGHT):
+        targets.extend(leg_joints(p, 0.0, 0.0, 0.0, 0.0))
+    return targets
+
+
+class WalkEngine:
+    """The motion thread: advances the central clock at the motion rate and emits motor targets.
+
+    ``step`` is the hot path (100 Hz, every trial): the same Eqs. 1-19 as ``joint_targets`` with the
+    parameter-only factors computed once and both legs unrolled in scalar ``math``; a test holds the two equal.
+    """
+
+    START_PHASE = -HALF_PI
+
+    def __init__(self, params: WalkParameters, motion_dt: float = 0.01) -> None:
+        if params.swing_speed <= 0.5:
+            raise ValueError("swing_speed (c_swing, p9) must exceed 1/2 (Eq. 9)")
+        if not 0.0 <= params.short_phase < HALF_PI:
+            raise ValueError("short_phase (p_short, p5) must lie in [0, pi/2) (Eq. 3)")
+        if not 0.0 < params.load_phase <= math.pi:
+            raise ValueError("load_phase (p_load, p4) must lie in (0, pi] (Eq. 12)")
+        if abs(params.swing_phase) >= HALF_PI:
+            raise ValueError("swing_phase (p_swing, p10) must lie in (-pi/2, pi/2) (Eq. 5)")
+        self.params = params
+        self.motion_dt = motion_dt
+        self.phase = self.START_PHASE
+        self._dphi = TWO_PI * params.frequency * motion_dt
+        self._k_short = TWO_PI / (math.pi - 2.0 * params.short_phase)  # Eq. 3
+        self._k_yaw = HALF_PI / (2.0 * params.swing_phase - math.pi)  # Eq. 5
+        self._yaw_offset = 2.0 * params.swing_phase
+        self._swing_offset = HALF_PI + params.swing_phase  # Eq. 6
+        self._b = swing_slope(params)  # Eq. 9
+        self._k_load = TWO_PI / params.load_phase  # Eq. 12
+        self._n_scale = 1.0 - params.n_min
+        self._ranges = JOINT_RANGES
+
+    def reset(self) -> None:
+        self.phase = self.START_PHASE
+
+    def step(self, v_fwd: float, v_strafe: float, v_turn: float) -> list[float]:
+        """Advance the central clock by one motion period and return the clipped motor targets."""
+        phase = (self.phase + self._dphi + math.pi) % TWO_PI - math.pi
+        self.phase = phase
+        p = self.params
+        a_shift = (  # Eq. 2
+            p.shift_constant
+            + p.shift_forward_gain * abs(v_fwd)
+            + p.shift_strafe_gain * abs(v_strafe)
+            + p.shift_turn_gain * abs(v_turn)
+        )
+        short_amp = p.short_constant + math.sqrt(v_fwd * v_fwd + v_strafe * v_strafe)  # Eq. 4
+        load_amp = p.load_constant + 0.5 * (1.0 - math.cos(abs(v_fwd)))  # Eq. 13
+        if v_turn == 0.0:
+            q = 0.0
+        else:  # Eqs. 5, 7 for the turn-side leg (interpretation 8); its offset (sign + lid) pi/4 is zero.
+            lid = LEFT if v_turn > 0.0 else RIGHT
+            phi = (phase + lid * HALF_PI + math.pi) % TWO_PI - math.pi
+            arg = (self._yaw_offset + phi + math.pi) % TWO_PI - math.pi
+            q = abs(v_turn) * math.cos(self._k_yaw * arg)
+        left = self._leg(phase - HALF_PI, LEFT, a_shift, short_amp, load_amp, v_fwd, v_strafe, -q)
+        right = self._leg(phase + HALF_PI, RIGHT, a_shift, short_amp, load_amp, v_fwd, v_strafe, q)
+        targets = [q, *left, *right]
+        out = []
+        for value, (low, high) in zip(targets, self._ranges):
+            out.append(max(low, min(high, value)))
+        return out
+
+    def _leg(
+        self,
+        phi: float,
+        lid: int,
+        a_shift: float,
+        short_amp: float,
+        load_amp: float,
+        v_fwd: float,
+        v_strafe: float,
+        yaw: float,
+    ) -> tuple[float, float, float, float, float]:
+        """Eqs. 1, 3-4, 6, 8, 10-19 for one leg; ``yaw`` is the yaw the coupled joint gives this leg."""
+        pi = math.pi
+        phi = (phi + pi) % TWO_PI - pi
+        theta_shift = lid * a_shift * math.sin(phi)  # Eq. 1
+        gamma = 0.0
+        phi_short = self._k_short * ((phi + HALF_PI + pi) % TWO_PI - pi)  # Eq. 3
+        if -pi <= phi_short < pi:
+            gamma -= short_amp * (math.cos(phi_short) + 1.0)  # Eq. 4
+        phi_load = self._k_load * phi + pi  # Eq. 12
+        if -pi <= phi_load < pi:
+            gamma -= load_amp * (math.cos(phi_load) + 1.0)  # Eq. 13
+        phi_swing = self.params.swing_speed * ((phi + self._swing_offset + pi) % TWO_PI - pi)  # Eq. 6
+        if -HALF_PI <= phi_swing < HALF_PI:  # Eq. 8
+            theta_swing = math.sin(phi_swing)
+        elif phi_swing >= HALF_PI:
+            theta_swing = self._b * (phi_swing - HALF_PI) + 1.0
+        else:
+            theta_swing = self._b * (phi_swing + HALF_PI) - 1.0
+        roll = -v_strafe * theta_swing + theta_shift  # Eqs. 10, 14
+        pitch = v_fwd * theta_swing  # Eqs. 11, 15
+        n = self.params.n_max + self._n_scale * gamma  # knee rule, Eq. 17
+        n = max(-1.0, min(1.0, n))
+        half = math.acos(n)  # -theta_knee / 2
+        if yaw == 0.0:
+            c, s = 1.0, 0.0
+        else:
+            c, s = math.cos(yaw), math.sin(yaw)
+        # Eqs. 18-19, then the paper's pitch signs to the Aldebaran/MuJoCo ones.
+        return (
+            roll - s * half,
+            -(pitch + c * half),
+            2.0 * half,
+            -(half + s * roll - c * pitch),
+            -c * roll - s * pitch,
+        )
