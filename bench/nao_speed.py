@@ -56,15 +56,18 @@ def main() -> None:
         trial_walls.append(wall)
         sims.append(sim)
         bare_walls.append(timed_bare_loop(model, sim))
-    trial = statistics.median(trial_walls)
-    bare = statistics.median(bare_walls)
+    # The fastest of interleaved repeats: on a shared machine other load only ever adds time.
+    trial = min(trial_walls)
+    bare = min(bare_walls)
     sim = statistics.median(sims)
-    print(f"nao.beacon_walk, base set, {sim:.1f} s simulated (median of {args.repeats})")
+    print(f"nao.beacon_walk, base set, {sim:.1f} s simulated (fastest of {args.repeats} interleaved repeats)")
     print(f"  trial     {trial:6.3f} s wall   x{sim / trial:6.1f} real time")
     print(
         f"  bare loop {bare:6.3f} s wall   x{sim / bare:6.1f} real time   ({sim / model.opt.timestep / bare:,.0f} steps/s)"
     )
     print(f"  ratio trial / bare = {trial / bare:.3f}  (target <= 1.25)")
+    ratios = sorted(t / b for t, b in zip(trial_walls, bare_walls, strict=True))
+    print(f"  per-repeat ratios: {', '.join(f'{r:.3f}' for r in ratios)}")
 
 
 if __name__ == "__main__":

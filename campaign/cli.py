@@ -31,8 +31,8 @@ app = typer.Typer(
 db_app = typer.Typer(add_completion=False, no_args_is_help=True, help="The store's schema.")
 app.add_typer(db_app, name="db")
 
-out = Console(highlight=False)
-err = Console(stderr=True, highlight=False)
+out = Console(highlight=False, soft_wrap=True)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
 
 StoreOption = Annotated[
     str | None,
@@ -143,7 +143,9 @@ def _run(
                 runner = CampaignRunner(store, spec, executor, progress=progress, stop_flag=flag)
                 result = runner.run()
     except Interrupted as stop:
-        err.print(f"stopped by {stop.signal_name}; what finished is stored. Resume with: {resume_hint}")
+        err.print(
+            f"stopped by {stop.signal_name}; what finished is stored. Resume with: {resume_hint}", soft_wrap=True
+        )
         raise typer.Exit(EXIT_SIGNAL.get(stop.signal_name, 130)) from None
     finally:
         _restore_signals(previous)

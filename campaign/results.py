@@ -42,6 +42,11 @@ from campaign.errors import UsageError
 from campaign.store.engine import Store, open_store
 from campaign.store.models import Campaign, Generation, Individual, Trial
 
+try:  # several times faster than json for the many small documents of a big campaign
+    from orjson import loads as _loads
+except ImportError:  # pragma: no cover - orjson is optional
+    from json import loads as _loads
+
 __all__ = ["Results", "open"]
 
 Columns = dict[str, Any]
@@ -146,21 +151,39 @@ class Results:
     def frame(
         self, table: str, name: str | None = None, generation: int | None = None, *, json_text: bool = False
     ) -> pd.DataFrame:
-        """The frame of ``table``; ``json_text`` also keeps each JSON column as its stored text (export)."""
-        if table not in TABLE_COLUMNS:
-            raise UsageError(f"no table {table!r}; tables: {', '.join(TABLE_COLUMNS)}")
+        """The frame of one table; ``json_text`` also keeps each JSON column as its stored text (export)."""
+        return self.frames([table], name, generation, json_text=json_text)[table]
+
+    def frames(
+        self,
+        tables: Sequence[str] = tuple(TABLE_COLUMNS),
+        name: str | None = None,
+        generation: int | None = None,
+        *,
+        json_text: bool = False,
+    ) -> dict[str, pd.DataFrame]:
+        """Several frames read in one transaction, so they agree even while a campaign is running."""
+        unknown = [t for t in tables if t not in TABLE_COLUMNS]
+        if unknown:
+            raise UsageError(f"no table {unknown[0]!r}; tables: {', '.join(TABLE_COLUMNS)}")
         with self.store.read() as session:
-            return _Reader(session, json_text).frame(table, name, generation)
+            if session.get_bind().dialect.name == "postgresql":
+                # One snapshot for every statement, not one per statement (READ COMMITTED).
+                session.connection(execution_options={"isolation_level": "REPEATABLE READ"})
+            reader = _Reader(session, json_text)
+            return {table: reader.frame(table, name, generation) for table in tables}
 
 
 class _Reader:
     """Builds one frame inside one read transaction, so its lookups and rows agree."""
 
     def __init__(self, session: Session, json_text: bool) -> None:
-        self.session = session
+        # Core, not ORM, execution: these are plain column selects and the ORM's row handling costs more
+        # than the database on a million rows.
+        self.connection = session.connection()
         self.json_text = json_text
-        self.sqlite = session.get_bind().dialect.name == "sqlite"
-        self.names: dict[int, str] = dict(session.execute(select(Campaign.id, Campaign.name)).all())
+        self.sqlite = self.connection.dialect.name == "sqlite"
+        self.names: dict[int, str] = dict(self.connection.execute(select(Campaign.id, Campaign.name)).all())
 
     def frame(self, table: str, name: str | None, generation: int | None) -> pd.DataFrame:
         campaign_id = self._campaign_id(name)
@@ -196,7 +219,7 @@ class _Reader:
             query = query.where(Generation.campaign_id == campaign_id)
         if generation is not None:
             query = query.where(Generation.number == generation)
-        return dict(self.session.execute(query).all())
+        return dict(self.connection.execute(query).all())
 
     def _individual_columns(
         self, individual_ids: Sequence[int], campaign_id: int | None, generation: int | None, numbers: Mapping[int, int]
@@ -224,7 +247,7 @@ class _Reader:
         selected += [cast(column, Text).label(key) for key, (column, _) in json_columns.items()]
         # Rows in id order: the order they were created in, (generation, member, repeat) for trials.
         order = next(iter(plain.values())).class_.id
-        rows = self.session.execute(select(*selected).where(*where).order_by(order)).all()
+        rows = self.connection.execute(select(*selected).where(*where).order_by(order)).all()
         values = list(zip(*rows, strict=True)) if rows else [()] * len(selected)
         columns: Columns = {
             key: _converter(column)(values[offset]) for offset, (key, column) in enumerate(plain.items())
@@ -233,7 +256,7 @@ class _Reader:
             if keep_text:
                 columns[key] = list(values[offset])
             if prefix:
-                columns.update(_expand([_loads(v) for v in values[offset]], prefix))
+                columns.update(_expand(_decode_many(values[offset]), prefix))
         return columns
 
     def _readable(self, column: Attribute) -> ColumnElement[Any]:
@@ -250,16 +273,21 @@ def _scope(model: Any, campaign_id: int | None, generation_ids: list[int] | None
     return [] if campaign_id is None else [model.campaign_id == campaign_id]
 
 
-def _loads(value: str | None) -> Any:
-    return None if value is None else json.loads(value)
+def _decode_many(texts: Sequence[str | None]) -> list[Any]:
+    """Many JSON documents in one parse: one array costs far less than a call per row."""
+    joined = "[" + ",".join("null" if t is None else t for t in texts) + "]"
+    try:
+        return _loads(joined)
+    except ValueError:  # orjson refuses the NaN and Infinity tokens that Python's json writes
+        return json.loads(joined)
 
 
 def _expand(documents: list[Any], prefix: str) -> Columns:
     """JSON objects -> one list per key (in first-seen order), None where a document lacks that key."""
-    keys: dict[str, None] = {}
-    for shape in dict.fromkeys(tuple(d) for d in documents if isinstance(d, dict)):
-        keys.update(dict.fromkeys(shape))
-    rows = [d if isinstance(d, dict) else {} for d in documents]
+    rows = [d if type(d) is dict else {} for d in documents]
+    keys: dict[str, Any] = {}
+    for row in rows:
+        keys.update(row)
     return {f"{prefix}{key}": [row.get(key) for row in rows] for key in keys}
 
 

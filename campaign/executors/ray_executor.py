@@ -42,7 +42,7 @@ import logging
 import math
 import os
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -59,6 +59,8 @@ TARGET_CALL_S = 0.1
 MAX_BATCH = 256
 #: Longest single wait, so that ``cancel`` and timeouts are noticed promptly.
 POLL_S = 0.2
+#: Say so when work waits this long for a worker (e.g. a cluster without free CPUs).
+STARTUP_WARNING_S = 30.0
 
 
 @dataclass
@@ -72,7 +74,8 @@ class RayExecutorStats:
     worker_deaths: int = 0
     timeout_kills: int = 0
     actors_started: int = 0
-    batch_sizes: list[int] = field(default_factory=list)
+    #: trials per call -> number of calls
+    batch_sizes: Counter[int] = field(default_factory=Counter)
 
 
 @dataclass
@@ -144,6 +147,7 @@ class RayExecutor(Executor):
         self._starting: dict[Any, _Slot] = {}
         self._in_flight = 0
         self._trial_s: float | None = None
+        self._run_id = 0
         self._start_failures = 0
         self._cancelled = False
 
@@ -161,15 +165,28 @@ class RayExecutor(Executor):
     def run(self, specs: Iterable[TrialSpec]) -> Iterator[TrialOutcome | Retry]:
         self._cancelled = False
         self._start()
+        self._abandon()  # a previous run left unfinished (its generator dropped mid-way)
+        self._run_id += 1
+        run_id = self._run_id
         pending: deque[TrialSpec] = deque(specs)
         isolated: deque[TrialSpec] = deque()
         deaths: dict[int, int] = {}
+        idle_since = time.monotonic()
         try:
             while pending or isolated or self._calls:
                 if self._cancelled:
                     yield from self._harvest()
                     return
                 self._dispatch(pending, isolated)
+                if self._calls:
+                    idle_since = time.monotonic()
+                elif time.monotonic() - idle_since > STARTUP_WARNING_S:
+                    log.warning(
+                        "ray executor: no worker has started in %.0f s; the cluster offers %s CPUs",
+                        STARTUP_WARNING_S,
+                        _cluster_cpus(),
+                    )
+                    idle_since = time.monotonic()
                 for ref in self._wait():
                     if ref in self._starting:
                         self._on_ready(ref)
@@ -177,7 +194,8 @@ class RayExecutor(Executor):
                         yield from self._on_returned(self._calls[ref], pending, isolated, deaths)
                 yield from self._check_overdue(pending, isolated)
         finally:
-            self._abandon()
+            if run_id == self._run_id:  # a newer run owns the actors now
+                self._abandon()
 
     def cancel(self) -> None:
         self._cancelled = True
@@ -217,7 +235,7 @@ class RayExecutor(Executor):
             self._owns_ray = True
             if not self.verbose:
                 self._restore_printer = _route_ray_messages_to_log()
-        count = self.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        count = self.workers or max(1, int(_cluster_cpus()))
         self._actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(TrialWorker).options(
             scheduling_strategy="SPREAD"
         )
@@ -239,7 +257,9 @@ class RayExecutor(Executor):
         # Workers of a local instance inherit the raylet's environment: make this checkout's packages
         # importable there even when the project is not installed (a prestarted worker sees it at no cost,
         # unlike a runtime_env, which costs about a second per actor).
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__import__("workers").__file__)))
+        import workers
+
+        root = os.path.dirname(os.path.dirname(os.path.abspath(workers.__file__)))
         saved = os.environ.get("PYTHONPATH")
         os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, saved) if p)
         try:
@@ -276,7 +296,7 @@ class RayExecutor(Executor):
         except ray.exceptions.RayError as exc:
             self._start_failures += 1
             if self._start_failures >= 3 * len(self._slots) and not any(s.ready for s in self._slots):
-                raise RuntimeError(f"Ray workers fail to start: {_describe(exc)}") from exc
+                raise RuntimeError(f"Ray workers fail to start: {str(exc)[:2000]}") from exc
             slot.ready_ref = None
             self._replace_actor(slot)
             return
@@ -311,7 +331,8 @@ class RayExecutor(Executor):
             return 1
         by_time = int(TARGET_CALL_S / max(self._trial_s, 1e-6))
         by_balance = math.ceil(pending / (ready * DEPTH))
-        return max(1, min(by_time, by_balance, MAX_BATCH))
+        by_window = self.max_in_flight // (ready * DEPTH) if self.max_in_flight else MAX_BATCH
+        return max(1, min(by_time, by_balance, by_window, MAX_BATCH))
 
     def _send(self, slot: _Slot, batch: list[TrialSpec]) -> None:
         ref = slot.actor.run_batch.remote(batch)
@@ -328,7 +349,7 @@ class RayExecutor(Executor):
         stats = self.stats
         stats.calls += 1
         stats.trials_sent += len(batch)
-        stats.batch_sizes.append(len(batch))
+        stats.batch_sizes[len(batch)] += 1
         stats.peak_trials_in_flight = max(stats.peak_trials_in_flight, self._in_flight)
         stats.peak_calls_per_actor = max(stats.peak_calls_per_actor, len(slot.calls))
 
@@ -420,7 +441,8 @@ class RayExecutor(Executor):
                 for spec in call.specs:
                     count = deaths[spec.trial_id] = deaths.get(spec.trial_id, 0) + 1
                     if count > self.max_retries:
-                        yield _outcome(spec, "failed", f"worker died {count} times: {reason}")
+                        times = "time" if count == 1 else "times"
+                        yield _outcome(spec, "failed", f"worker died {count} {times}: {reason}")
                     else:
                         yield Retry(spec.trial_id, spec.attempt + 1, reason)
                         isolated.append(dataclasses.replace(spec, attempt=spec.attempt + 1))
@@ -544,3 +566,9 @@ def _route_ray_messages_to_log() -> Callable[[], None] | None:
         ray_worker.print_to_stdstream = original
 
     return restore
+
+
+def _cluster_cpus() -> float:
+    import ray
+
+    return float(ray.cluster_resources().get("CPU", 0.0))

@@ -11,10 +11,15 @@ Replay costs about one ask+tell per past generation, so a live optimiser is cach
 a digest chained over the configuration and every generation's fitness; a cache hit (the normal case inside
 one coordinator) costs one ask or tell, a miss (after a resume) one replay.
 
-pycma samples from numpy's *global* RNG, which it seeds from its ``seed`` option. Each live optimiser keeps
-its own copy of that global state and every pycma call runs with it swapped in (``_isolated``), so other
-code's use of ``np.random`` neither disturbs nor is disturbed by a campaign, and interleaved campaigns in one
-process give the same candidates as separate ones.
+Left alone, pycma samples from numpy's *global* RNG (its ``randn`` option defaults to ``np.random.randn``
+after ``np.random.seed(seed)``), so any other code drawing from ``np.random`` would change a campaign's
+candidates, and the campaign would change theirs. Each live optimiser therefore gets a private
+``np.random.RandomState(seed)`` whose ``randn`` is passed as pycma's ``randn`` option (and pycma's own seeding
+is switched off with ``seed = nan``). That is the very stream pycma would draw after seeding the global RNG,
+so candidates equal pycma-used-directly bit for bit, while the global RNG is never touched and interleaved
+campaigns in one process give what separate ones give. (Swapping the global state in and out around every
+call would do the same at ~0.4 ms a swap.) pycma's default code paths draw only through ``randn``; the
+non-default TPA step-size rule's consistency check draws from ``np.random`` but does not steer the search.
 
 Mapping onto pycma (what the direct-use test reproduces): ``x0`` is the start's centre (``around``) or a point
 drawn uniformly within the bounds by ``np.random.default_rng(seed)`` (``uniform``); ``sigma0`` is a fraction
@@ -29,14 +34,13 @@ policy (``finite_stand_ins``). pycma's own termination criteria (tolfun, tolx, .
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 import threading
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,10 +60,6 @@ from campaign.strategies.base import (
 )
 from campaign.strategies.starts import center_vector, check_start
 
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore")  # pycma warns at import when matplotlib is missing; we never plot
-    import cma
-
 #: pycma options that this module sets itself, and why the user may not.
 CONTROLLED_OPTIONS = {
     "seed": "it comes from the campaign seed",
@@ -67,7 +67,7 @@ CONTROLLED_OPTIONS = {
     "bounds": "the bounds come from the task's parameter space",
     "CMA_stds": "per-coordinate scales are the bound widths (use strategy.sigma0)",
     "BoundaryHandler": "BoundTransform keeps every candidate inside the bounds",
-    "randn": "replacing pycma's sampler would break the exact replay",
+    "randn": "each campaign samples from its own RandomState, seeded from the campaign seed",
     "verbose": "pycma must not print or write files",
     "verb_log": "pycma must not print or write files",
     "verb_disp": "pycma must not print or write files",
@@ -98,7 +98,7 @@ class CMAESSettings(StrategySettings):
     @field_validator("options")
     @classmethod
     def _known_options(cls, options: dict[str, Any]) -> dict[str, Any]:
-        known = cma.CMAOptions()
+        known = set(pycma().CMAOptions())
         for key, value in options.items():
             if key in CONTROLLED_OPTIONS:
                 raise setting_error([key], f"set by gait-campaign: {CONTROLLED_OPTIONS[key]}")
@@ -107,21 +107,30 @@ class CMAESSettings(StrategySettings):
             try:
                 json.dumps(value, allow_nan=False)
             except (TypeError, ValueError):
-                raise setting_error([key], "must be plain data (a number, string, list or table)")
+                raise setting_error([key], "must be plain data (a number, string, list or table)") from None
         return options
 
 
 @dataclass
 class _Live:
-    """One pycma optimiser in memory, its own copy of numpy's global RNG state, and its asked solutions."""
+    """One pycma optimiser in memory, with the solutions it has asked and not yet been told about."""
 
     es: Any = None
-    rng: Any = None
     asked: list[np.ndarray] | None = None
 
 
 _LOCK = threading.RLock()
 _CACHE: OrderedDict[str, _Live] = OrderedDict()
+
+
+@functools.cache
+def pycma() -> Any:
+    """The ``cma`` module, imported on first use: it pulls in scipy (seconds), which a CLI that never runs
+    cmaes should not pay for. Its import-time warning about missing matplotlib is silenced; we never plot."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import cma
+    return cma
 
 
 def clear_live_cache() -> None:
@@ -166,7 +175,7 @@ class CMAES(Strategy):
         return {
             "kind": self.kind,
             "space": space.to_json(),
-            "pycma": cma.__version__,
+            "pycma": pycma().__version__,
             **config,
             "history": [],
             "asked": [],
@@ -183,7 +192,11 @@ class CMAES(Strategy):
         origins = ["sampled"] * len(solutions)
         if state["inject_center"] and not state["history"]:
             origins[0] = state["center_origin"]
-        candidates = [Candidate(space.to_params(x), o) for x, o in zip(solutions, origins, strict=True)]
+        names = space.names
+        candidates = [
+            Candidate(dict(zip(names, row, strict=True)), o)
+            for row, o in zip(solutions.tolist(), origins, strict=True)
+        ]
         return candidates, dict(state, pending=_solutions_digest(live.asked))
 
     def tell(self, state: dict[str, Any], fitness: list[float]) -> dict[str, Any]:
@@ -226,8 +239,7 @@ def _asked(state: dict[str, Any], pop: bool = False) -> _Live:
         live = _CACHE.pop(key, None)
         if live is None:
             live = _CACHE.pop(state["digest"], None) or _replay(state)
-            with _isolated(live):
-                live.asked = live.es.ask()
+            live.asked = live.es.ask()
         if not pop:
             _remember(key, live)
         return live
@@ -235,21 +247,20 @@ def _asked(state: dict[str, Any], pop: bool = False) -> _Live:
 
 def _replay(state: dict[str, Any]) -> _Live:
     """A new optimiser with every finished generation of ``state`` asked, told and stop-checked again."""
+    cma = pycma()
     if state["pycma"] != cma.__version__:
         warnings.warn(
             f"cmaes: state written with pycma {state['pycma']}, replaying with {cma.__version__}",
             stacklevel=3,
         )
-    live = _Live()
-    with _isolated(live):
-        live.es = cma.CMAEvolutionStrategy(
-            state["x0"], state["sigma0"], json.loads(json.dumps(state["options"]))
-        )
-        if state["inject_center"]:
-            live.es.inject([live.es.boundary_handler.inverse(np.array(state["x0"]))], force=True)
+    options = json.loads(json.dumps(state["options"]))
+    private = np.random.RandomState(options["seed"])
+    options.update(seed=math.nan, randn=private.randn)
+    live = _Live(es=cma.CMAEvolutionStrategy(state["x0"], state["sigma0"], options))
+    if state["inject_center"]:
+        live.es.inject([live.es.boundary_handler.inverse(np.array(state["x0"]))], force=True)
     for number, (values, expected) in enumerate(zip(state["history"], state["asked"], strict=True)):
-        with _isolated(live):
-            live.asked = live.es.ask()
+        live.asked = live.es.ask()
         if _solutions_digest(live.asked) != expected:
             raise StrategyError(
                 f"cmaes: replaying generation {number} with pycma {cma.__version__} gives other candidates than "
@@ -261,9 +272,8 @@ def _replay(state: dict[str, Any]) -> _Live:
 
 def _tell(live: _Live, values: list[float]) -> dict[str, Any]:
     """Tell pycma (it minimises) and return its termination dictionary as plain data."""
-    with _isolated(live):
-        live.es.tell(live.asked, [-v for v in values])
-        stop = live.es.stop()
+    live.es.tell(live.asked, [-v for v in values])
+    stop = live.es.stop()
     live.asked = None
     return {str(key): _plain(value) for key, value in stop.items()}
 
@@ -274,20 +284,6 @@ def _remember(key: str, live: _Live) -> None:
         _CACHE.move_to_end(key)
         while len(_CACHE) > LIVE_CACHE_SIZE:
             _CACHE.popitem(last=False)
-
-
-@contextmanager
-def _isolated(live: _Live) -> Iterator[None]:
-    """Run pycma with ``live``'s own copy of numpy's global RNG state, restoring the caller's afterwards."""
-    with _LOCK:
-        outer = np.random.get_state()
-        if live.rng is not None:
-            np.random.set_state(live.rng)
-        try:
-            yield
-        finally:
-            live.rng = np.random.get_state()
-            np.random.set_state(outer)
 
 
 def _digest(text: str) -> str:

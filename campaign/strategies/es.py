@@ -110,7 +110,11 @@ class EvolutionStrategy(Strategy):
         else:
             x, sigma = self._offspring(state["parents"], space, rng)
             origins = ["offspring"] * s.population
-        candidates = [Candidate(space.to_params(row), origin) for row, origin in zip(x, origins, strict=True)]
+        names = space.names
+        candidates = [
+            Candidate(dict(zip(names, row, strict=True)), origin)
+            for row, origin in zip(x.tolist(), origins, strict=True)
+        ]
         new_state = dict(state, rng=rng_to_json(rng), pending={"x": x.tolist(), "sigma": sigma.tolist()})
         return candidates, new_state
 

@@ -2,7 +2,6 @@
 
 Revision ID: 0001
 Revises:
-Created: 2025-01-01
 
 Frozen: the tables are written out here instead of imported from campaign.store.models, so this revision
 keeps meaning what it meant when the models move on. ``tests/store/test_migrations.py`` proves that a store

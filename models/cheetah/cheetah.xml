@@ -1,40 +1,40 @@
 <!--
-  EPFL "Cheetah" (2008) quadruped, after the Webots model of seed report 001, section 4.
-  Written for this project from the numbers in models/cheetah/README.md (which tags every value as
-  sourced, derived or estimated); no file of another model was used.
+  EPFL "Cheetah" (2008) quadruped, after the Webots model of seed report 001 (section 4). Written for this
+  project from the numbers in models/cheetah/README.md, which tags each value as sourced [S], derived [D],
+  recalled [R] or estimated [E]; no other model's files were used.
 
   Frame: x forward, y left, z up; the robot starts facing +x. Leg order of the CPG: LF, RF, LH, RH.
 
-  Each leg is a three-segment pantograph: thigh (segment 1), shank (segment 2, the report's two-part
-  second segment), cannon (segment 3) and a passive foot.
-    hip    servo joint, positive = leg swung forward (protraction)
-    knee   passive; positive = flexion (the leg shortens); range 0 = full extension (the spring's stop)
-    ankle  coupled to the knee by an equality constraint, ankle = -knee, which keeps segment 3
-           parallel to segment 1 (the pantograph's parallel bar, without its closed loop)
-    foot   passive hinge with spring, damping and stops (the report's "non-actuated servos")
-  The leg spring is a spatial tendon across the knee, from the thigh to the ankle: flexing the knee
-  shortens it, so it pushes the leg back to full extension. Its length change is the report's
-  "compression" in metres (0 = relaxed, negative = compressed). The Bowden cable is a pull-only
-  tendon actuator on the same tendon: it can shorten the spring (retract the leg) but never push,
-  so the leg extends only by the spring and the ground may compress it further at any time.
+  Each leg is a three-segment pantograph: thigh (segment 1), shank (segment 2, the report's two-part second
+  segment), cannon (segment 3) and a passive foot.
+    hip    servo joint; positive = leg swung forward (protraction)
+    knee   passive; positive = flexion (the leg shortens); 0 = full extension, the spring's stop
+    ankle  held at -knee by an equality constraint, which keeps segment 3 parallel to segment 1 (the
+           pantograph's parallel bar, without its closed loop)
+    foot   passive hinge with spring, damping and stops
+  The leg spring is a spatial tendon across the knee, from the thigh to the ankle: flexing the knee shortens
+  it, so it pushes the leg back to full extension. Its length change is the report's "compression" in metres
+  (0 = relaxed, negative = compressed). The Bowden cable is a pull-only actuator on the same tendon: it can
+  shorten the spring (retract the leg) but never push, so the leg extends only by the spring and the ground
+  can compress it further at any time.
 
-  Stiffness of the springs and the foot friction are set per world by workers/cheetah/model.py;
-  the values below are the report's naive-experiment world (3000 / 5000 N/m, friction 1).
+  Spring stiffness and foot friction are set per world by workers/cheetah/model.py; the values here are
+  the naive-experiment world of the report (3000 / 5000 N/m, friction 1).
 -->
 <mujoco model="cheetah">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="implicitfast"/>
-  <size memory="2M"/>
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
 
   <default>
     <joint armature="1e-5" damping="0.002"/>
     <geom contype="1" conaffinity="0" condim="3" friction="1 0.005 0.0001" rgba="0.75 0.75 0.78 1"/>
     <site size="0.002" rgba="0.9 0.3 0.2 1"/>
-    <equality solref="0.004 1"/>
+    <equality solref="0.004 1" solimp="0.99 0.999 0.001"/>
     <default class="hip">
-      <!-- RC servo: back-EMF damping = stall torque / no-load speed = 0.95 / 6.3 [E] -->
-      <joint axis="0 -1 0" range="-1.6 1.6" damping="0.15" armature="2e-4"/>
-      <position kp="10" ctrlrange="-1.6 1.6" forcerange="-0.95 0.95"/>
+      <!-- Webots Servo as the report used it: velocity = controlP (target - q) with controlP = 10 /s, force
+           limited to 0.95 N m; as a PD servo: kv = 1 N m s/rad (stiff velocity tracking), kp = controlP kv -->
+      <joint axis="0 -1 0" range="-1.6 1.6" damping="0.002" armature="1e-4"/>
+      <position kp="10" kv="1.0" ctrlrange="-1.6 1.6" forcerange="-0.95 0.95"/>
     </default>
     <default class="knee">
       <joint axis="0 1 0" range="0 1.2"/>
@@ -43,17 +43,25 @@
       <joint axis="0 1 0" range="-1.2 0"/>
     </default>
     <default class="foot">
+      <!-- the report's passive feet: "non-actuated servos" with spring, damping and stops [E] -->
       <joint axis="0 1 0" range="-0.35 0.35" stiffness="0.3" damping="0.003"/>
       <geom type="capsule" size="0.006" priority="1" rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="segment">
       <geom type="capsule" size="0.005"/>
     </default>
+    <!-- leg springs (N/m) of the naive experiments; each world sets its own (workers/cheetah/model.py) -->
     <default class="fore">
       <tendon stiffness="3000" damping="2"/>
     </default>
     <default class="hind">
       <tendon stiffness="5000" damping="2"/>
+    </default>
+    <!-- Bowden cable: ctrl = commanded compression (m, <= 0); force = kp (ctrl - (L - L0)) - kv dL/dt clipped to
+         [-95, 0] N (the servo's 0.95 N m on a 10 mm horn [E]), pull only. L0, the spring's relaxed length, goes
+         into biasprm[0] when workers/cheetah/model.py compiles the model. -->
+    <default class="cable">
+      <general ctrlrange="-0.02 0" forcerange="-95 0" gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
     </default>
   </default>
 
@@ -65,18 +73,14 @@
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="1" friction="1 0.005 0.0001"/>
-
-    <body name="torso" pos="0 0 0.1845">
+    <body name="torso" pos="0 0 0.1844">
       <freejoint name="root"/>
-      <!-- 8 servos + frame + electronics, no battery (tethered) [E] -->
-      <geom name="torso" type="box" size="0.1175 0.04 0.02" mass="0.85" rgba="0.2 0.45 0.8 1"/>
-      <!-- shoulder brackets that lower the (shorter) forelegs so the body stands level; massless visuals -->
-      <geom name="bracket_left" type="box" pos="0.09 0.05 -0.0323" size="0.01 0.006 0.0123" contype="0" mass="0"/>
-      <geom name="bracket_right" type="box" pos="0.09 -0.05 -0.0323" size="0.01 0.006 0.0123" contype="0" mass="0"/>
-      <site name="imu" pos="0 0 0"/>
-
-      <!-- forelegs: segments 0.05 m; u1 = (sin 35, -cos 35), u2 = (-sin 35, -cos 35) -->
-      <body name="LF_thigh" pos="0.09 0.056 -0.04458">
+      <!-- body 0.235 m long [D]; 8 servos, frame and electronics, tethered [E] -->
+      <geom name="torso" type="box" size="0.1175 0.05 0.02" mass="0.85" rgba="0.2 0.45 0.8 1"/>
+      <!-- shoulder brackets lower the shorter forelegs so that the body stands level; massless visuals -->
+      <geom name="bracket_left" type="box" pos="0.09 0.0640 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
+      <geom name="bracket_right" type="box" pos="0.09 -0.0640 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
+      <body name="LF_thigh" pos="0.09 0.07 -0.044575">
         <joint name="LF_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
         <site name="LF_spring_top" pos="0.011472 0 -0.016383"/>
@@ -86,7 +90,7 @@
           <site name="LF_spring_bottom" pos="-0.028679 0 -0.040958"/>
           <body name="LF_cannon" pos="-0.028679 0 -0.040958">
             <joint name="LF_ankle" class="ankle"/>
-            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.010"/>
+            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.01"/>
             <body name="LF_foot" pos="0.028679 0 -0.040958">
               <joint name="LF_foot" class="foot"/>
               <geom name="LF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
@@ -94,7 +98,7 @@
           </body>
         </body>
       </body>
-      <body name="RF_thigh" pos="0.09 -0.056 -0.04458">
+      <body name="RF_thigh" pos="0.09 -0.07 -0.044575">
         <joint name="RF_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
         <site name="RF_spring_top" pos="0.011472 0 -0.016383"/>
@@ -104,7 +108,7 @@
           <site name="RF_spring_bottom" pos="-0.028679 0 -0.040958"/>
           <body name="RF_cannon" pos="-0.028679 0 -0.040958">
             <joint name="RF_ankle" class="ankle"/>
-            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.010"/>
+            <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.01"/>
             <body name="RF_foot" pos="0.028679 0 -0.040958">
               <joint name="RF_foot" class="foot"/>
               <geom name="RF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
@@ -112,19 +116,17 @@
           </body>
         </body>
       </body>
-
-      <!-- hind legs: segments 0.06 m (20 % longer, report section 7.1) -->
-      <body name="LH_thigh" pos="-0.09 0.056 -0.02">
+      <body name="LH_thigh" pos="-0.09 0.07 -0.02">
         <joint name="LH_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
-        <site name="LH_spring_top" pos="0.013766 0 -0.019660"/>
+        <site name="LH_spring_top" pos="0.013766 0 -0.01966"/>
         <body name="LH_shank" pos="0.034415 0 -0.049149">
           <joint name="LH_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
           <site name="LH_spring_bottom" pos="-0.034415 0 -0.049149"/>
           <body name="LH_cannon" pos="-0.034415 0 -0.049149">
             <joint name="LH_ankle" class="ankle"/>
-            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.010"/>
+            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.01"/>
             <body name="LH_foot" pos="0.034415 0 -0.049149">
               <joint name="LH_foot" class="foot"/>
               <geom name="LH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
@@ -132,17 +134,17 @@
           </body>
         </body>
       </body>
-      <body name="RH_thigh" pos="-0.09 -0.056 -0.02">
+      <body name="RH_thigh" pos="-0.09 -0.07 -0.02">
         <joint name="RH_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
-        <site name="RH_spring_top" pos="0.013766 0 -0.019660"/>
+        <site name="RH_spring_top" pos="0.013766 0 -0.01966"/>
         <body name="RH_shank" pos="0.034415 0 -0.049149">
           <joint name="RH_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
           <site name="RH_spring_bottom" pos="-0.034415 0 -0.049149"/>
           <body name="RH_cannon" pos="-0.034415 0 -0.049149">
             <joint name="RH_ankle" class="ankle"/>
-            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.010"/>
+            <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.01"/>
             <body name="RH_foot" pos="0.034415 0 -0.049149">
               <joint name="RH_foot" class="foot"/>
               <geom name="RH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
@@ -184,18 +186,9 @@
     <position name="RF_hip" class="hip" joint="RF_hip"/>
     <position name="LH_hip" class="hip" joint="LH_hip"/>
     <position name="RH_hip" class="hip" joint="RH_hip"/>
-    <!--
-      Bowden cables: ctrl = commanded compression (m, <= 0). Force = kp (ctrl - (L - L0)) - kv dL/dt,
-      clipped to [-95, 0] N: the servo's 0.95 N m on a 10 mm horn [E], pull only. L0 (the spring's
-      relaxed length) is written into biasprm[0] by workers/cheetah/model.py from the compiled model.
-    -->
-    <general name="LF_knee" tendon="LF_spring" ctrlrange="-0.02 0" forcerange="-95 0"
-             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
-    <general name="RF_knee" tendon="RF_spring" ctrlrange="-0.02 0" forcerange="-95 0"
-             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
-    <general name="LH_knee" tendon="LH_spring" ctrlrange="-0.02 0" forcerange="-95 0"
-             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
-    <general name="RH_knee" tendon="RH_spring" ctrlrange="-0.02 0" forcerange="-95 0"
-             gainprm="20000" biastype="affine" biasprm="0 -20000 -20"/>
+    <general name="LF_knee" class="cable" tendon="LF_spring"/>
+    <general name="RF_knee" class="cable" tendon="RF_spring"/>
+    <general name="LH_knee" class="cable" tendon="LH_spring"/>
+    <general name="RH_knee" class="cable" tendon="RH_spring"/>
   </actuator>
 </mujoco>

@@ -67,7 +67,7 @@ def test_a_window_of_one_trial_serialises_the_work(helpers) -> None:
 
 
 def test_worker_killed_mid_trial_is_retried_with_a_new_attempt(helpers) -> None:
-    specs = [helpers.sphere(i, delay_s=0.4) for i in range(6)]
+    specs = [helpers.sphere(i, delay_s=0.25) for i in range(6)]
     items = []
     with RayExecutor(workers=2, batch_size=1) as executor:
         for item in executor.run(specs):
@@ -107,7 +107,7 @@ def test_worker_death_beyond_max_retries_fails_the_trial(helpers) -> None:
 
 
 def test_trials_over_their_timeout_are_recorded_and_the_executor_goes_on(helpers) -> None:
-    limits = {"timeout_s": 0.3}
+    limits = {"timeout_s": 0.2}
     stuck = TrialSpec(
         0, "bench.sphere", {"x0": 1.0, "x1": 1.0}, seed=1, options={"delay_s": 60.0}, limits=limits
     )
@@ -119,7 +119,7 @@ def test_trials_over_their_timeout_are_recorded_and_the_executor_goes_on(helpers
     ]
     # The stuck trial (a sleep the task cannot interrupt) shares a call with three quick ones; the busy one
     # checks its deadline itself. Both must end as "timeout" without a retry, and the quick ones as ok.
-    with RayExecutor(workers=2, batch_size=4, timeout_slack_s=0.3) as executor:
+    with RayExecutor(workers=2, batch_size=4, timeout_slack_s=0.2) as executor:
         start = time.perf_counter()
         got, retries = helpers.collect(executor, [stuck, *quick, busy])
         elapsed = time.perf_counter() - start

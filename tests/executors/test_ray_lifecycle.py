@@ -33,8 +33,8 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
                 os.kill(executor.worker_pids()[0], signal.SIGKILL)
         session_dir = ray._private.worker._global_node.get_session_dir_path()
         deadline = time.monotonic() + 3
-        while "died" not in caplog.text and time.monotonic() < deadline:
-            time.sleep(0.05)  # Ray's message about the death arrives on a thread of its own
+        while "ray (raylet)" not in caplog.text and time.monotonic() < deadline:
+            time.sleep(0.05)  # Ray's own message about the death arrives on a thread of its own
     finally:
         executor.close()
     assert not ray.is_initialized(), "close() must shut down the Ray instance the executor started"
@@ -44,5 +44,6 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
     assert sorted(i.trial_id for i in items if not isinstance(i, Retry)) == [0, 1, 2, 3]
     printed = capfd.readouterr()
     terminal = printed.out + printed.err
-    assert "died" in caplog.text, "Ray's worker-death message should reach the log"
-    assert "died" not in terminal and "INFO" not in terminal and "Started a local Ray" not in terminal
+    assert "ray (raylet)" in caplog.text, "Ray's worker-death message should reach the log"
+    for noise in ("died", "INFO", "Started a local Ray"):
+        assert noise not in terminal, f"Ray printed to the terminal: {terminal!r}"

@@ -7,6 +7,7 @@ of the executor suite. Run it with ``python -m pytest tests/executors -m slow``.
 from __future__ import annotations
 
 import shutil
+import time
 
 import pytest
 
@@ -31,6 +32,10 @@ def test_a_node_removed_mid_generation_and_every_trial_finishes(helpers) -> None
         items = []
         # One CPU per node and SPREAD placement: each node holds one of the two actors.
         with RayExecutor(workers=2, address=cluster.address, batch_size=1) as executor:
+            warm_up = time.monotonic() + 60
+            while len(executor.worker_pids()) < 2 and time.monotonic() < warm_up:
+                helpers.collect(executor, [helpers.sphere(900, delay_s=0.05)])  # both actors up
+            assert len(executor.worker_pids()) == 2
             for item in executor.run(specs):
                 items.append(item)
                 if len(items) == 3:

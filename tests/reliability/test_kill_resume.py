@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sqlalchemy import create_engine, func, select, text
+from sqlalchemy import create_engine, func, inspect, select, text
 
 from campaign.store.models import Trial
 
@@ -63,13 +63,19 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     )
 
 
-def check_store(url: str) -> None:
+def check_store(url: str, expected: int = EXPECTED_TRIALS) -> None:
+    """Integrity ok, and the schema either absent (killed before its creation committed) or complete."""
     engine = create_engine(url)
-    with engine.connect() as conn:
-        if url.startswith("sqlite"):
-            assert conn.execute(text("PRAGMA integrity_check")).scalar_one() == "ok"
-        assert conn.execute(select(func.count()).select_from(Trial)).scalar_one() <= EXPECTED_TRIALS
-    engine.dispose()
+    try:
+        tables = set(inspect(engine).get_table_names())
+        assert tables in (set(), {"alembic_version", "campaigns", "generations", "individuals", "trials"}), tables
+        with engine.connect() as conn:
+            if url.startswith("sqlite"):
+                assert conn.execute(text("PRAGMA integrity_check")).scalar_one() == "ok"
+            if tables:
+                assert conn.execute(select(func.count()).select_from(Trial)).scalar_one() <= expected
+    finally:
+        engine.dispose()
 
 
 @pytest.fixture
@@ -101,25 +107,45 @@ def test_kill_at_named_point_then_restart(point: str, nth: int, store_url: str, 
     assert snapshot(store_url) == reference
 
 
-def test_kill_at_seeded_random_moments(store_url: str, campaign_file: Path, reference, snapshot) -> None:  # type: ignore[no-untyped-def]
+def ok_trials(url: str) -> int:
+    engine = create_engine(url)
+    try:
+        if "trials" not in inspect(engine).get_table_names():
+            return 0
+        with engine.connect() as conn:
+            return conn.execute(select(func.count()).select_from(Trial).where(Trial.status == "ok")).scalar_one()
+    finally:
+        engine.dispose()
+
+
+def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
+    """Ten SIGKILLs at seeded random moments (most in the middle of the work), then a run to the end."""
+    path = tmp_path / "longer.toml"
+    path.write_text(SPEC.replace("generations = 4", "generations = 16").replace("delay_s = 0.003", "delay_s = 0.01"))
+    total = 16 * 6 * 3
+    reference_url = f"sqlite:///{tmp_path / 'reference.db'}"
+    assert cli("start", str(path), "--store", reference_url, "--executor", "inline").returncode == 0
     rng = random.Random(20261213)
-    kills = 0
-    for _ in range(40):
+    progress = []
+    for _ in range(10):
         proc = subprocess.Popen(
-            [sys.executable, "-m", "campaign.cli", "start", str(campaign_file), "--store", store_url,
-             "--executor", "inline"],
+            [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", store_url, "--executor", "inline"],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         )
-        if kills < 10:
-            time.sleep(rng.uniform(0.3, 2.5))
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGKILL)
-                kills += 1
+        # A random moment after this run has started recording, so the kill lands in the middle of work.
+        before, deadline = ok_trials(store_url), time.monotonic() + 60
+        while ok_trials(store_url) == before and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.4))
+        proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=120)
-        check_store(store_url)
-        if proc.returncode == 0:
-            break
-        assert proc.returncode == -signal.SIGKILL, proc.stderr.read() if proc.stderr else ""
-    assert kills >= 10
-    assert proc.returncode == 0
-    assert snapshot(store_url) == reference
+        assert proc.returncode in (0, -signal.SIGKILL), proc.stderr.read() if proc.stderr else ""
+        check_store(store_url, total)
+        progress.append(ok_trials(store_url))
+    assert progress == sorted(progress), progress
+    assert sum(1 for n in progress if 0 < n < total) >= 8, f"too few kills landed mid-campaign: {progress}"
+    result = cli("start", str(path), "--store", store_url, "--executor", "inline")
+    assert result.returncode == 0, result.stderr
+    check_store(store_url, total)
+    assert ok_trials(store_url) == total
+    assert snapshot(store_url) == snapshot(reference_url)

@@ -7,6 +7,7 @@ recorded. The expected summary numbers are computed here, independently of the v
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,8 +65,7 @@ def _generation(filled: Filled, lease: repo.Lease, name: str, number: int, membe
         filled.params[(name, number, ind.member)] = ind.params
     pending = repo.pending_trials(filled.store, generation_id)
     outcomes = [_outcome(t.id, t.member, t.repeat, number) for t in pending][:record]
-    for outcome in outcomes:
-        repo.record_outcomes(filled.store, lease, [outcome], FAILURE_SCORE)
+    repo.record_outcomes(filled.store, lease, outcomes, FAILURE_SCORE)
     by_id = {t.id: t for t in pending}
     for o in outcomes:
         filled.outcomes[(name, number, by_id[o.trial_id].member, by_id[o.trial_id].repeat)] = o
@@ -95,10 +95,9 @@ def _generation(filled: Filled, lease: repo.Lease, name: str, number: int, membe
     filled.summary[(name, number)] = expected
 
 
-@pytest.fixture
-def filled(store_url: str) -> Filled:
-    store = open_store(store_url)
-    result = Filled(store_url, store)
+def fill(url: str) -> Filled:
+    store = open_store(url)
+    result = Filled(url, store)
     alpha = _campaign(store, "alpha")
     lease = repo.acquire_lease(store, alpha.id, "test:1")
     _generation(result, lease, "alpha", 0, members=3, close=True)
@@ -107,5 +106,20 @@ def filled(store_url: str) -> Filled:
     beta = _campaign(store, "beta", parent_id=alpha.id)
     lease = repo.acquire_lease(store, beta.id, "test:2")
     _generation(result, lease, "beta", 0, members=2, close=False, record=1)
+    return result
+
+
+@pytest.fixture
+def filled(store_url: str) -> Iterator[Filled]:
+    """The store above, on SQLite and on PostgreSQL."""
+    result = fill(store_url)
     yield result
-    store.dispose()
+    result.store.dispose()
+
+
+@pytest.fixture
+def filled_sqlite(sqlite_url: str) -> Iterator[Filled]:
+    """The store above, as a SQLite file (for what only a file allows, such as the sqlite3 module)."""
+    result = fill(sqlite_url)
+    yield result
+    result.store.dispose()

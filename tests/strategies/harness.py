@@ -43,8 +43,15 @@ CASES = [
     Case(
         "es-plus-discrete-clip",
         "es",
-        {"population": 5, "parents": 3, "mixing": 2, "selection": "plus", "recombination": "discrete",
-         "bound_policy": "clip", "sigma0": 0.5},
+        {
+            "population": 5,
+            "parents": 3,
+            "mixing": 2,
+            "selection": "plus",
+            "recombination": "discrete",
+            "bound_policy": "clip",
+            "sigma0": 0.5,
+        },
     ),
     Case("cmaes", "cmaes", {"population": 6, "sigma0": 0.3}),
     Case(
@@ -56,7 +63,11 @@ CASES = [
     Case(
         "grid",
         "grid",
-        {"values": {"a": [-1, 0, 2], "b": {"low": 0, "high": 10, "count": 3}}, "fixed": {"c": -4.5}, "batch": 4},
+        {
+            "values": {"a": [-1, 0, 2], "b": {"low": 0, "high": 10, "count": 3}},
+            "fixed": {"c": -4.5},
+            "batch": 4,
+        },
     ),
     Case(
         "staged",
@@ -64,7 +75,10 @@ CASES = [
         {
             "stages": [
                 {"values": {"a": [-1, 0.5, 2], "b": [1, 7]}, "fixed": {"c": -4.5}},
-                {"values": {"c": {"around": "best", "width": 0.5, "count": 3}}, "fixed": {"a": "best", "b": "best"}},
+                {
+                    "values": {"c": {"around": "best", "width": 0.5, "count": 3}},
+                    "fixed": {"a": "best", "b": "best"},
+                },
                 {"values": {"b": [6, 7, 8]}, "fixed": {"a": "best", "c": "best"}},
             ]
         },

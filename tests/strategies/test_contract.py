@@ -53,7 +53,9 @@ def test_resume_after_k_generations_equals_never_stopping(case: Case, k: int):
     new_process()
     resumed = case.make()
     final, rest = drive(resumed, json.loads(saved), GENERATIONS - k)
-    assert [as_points(c) for c in part.candidates + rest.candidates] == [as_points(c) for c in whole.candidates]
+    assert [as_points(c) for c in part.candidates + rest.candidates] == [
+        as_points(c) for c in whole.candidates
+    ]
     assert part.states + rest.states == whole.states
     assert final == whole.states[-1]
 

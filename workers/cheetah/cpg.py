@@ -57,6 +57,8 @@ INITIAL_STATE: tuple[tuple[float, float], ...] = ((0.31, 0.12), (-0.22, 0.27), (
 MIN_RETRACT = -0.004
 MAX_RETRACT = -0.012
 FORELIMB_FACTOR = 1.2
+#: Which Eq. 3 frequency governs the mapped leg's ground contact; see ``servo_commands``.
+STANCE_FREQUENCIES: tuple[str, ...] = ("omega_swing", "omega_stance")
 
 
 @dataclass(frozen=True)
@@ -200,13 +202,19 @@ def servo_commands(
     offset_hind: float,
     min_retract: float = MIN_RETRACT,
     max_retract: float = MAX_RETRACT,
+    stance_frequency: str = "omega_swing",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Hip angles (rad) and knee compressions (m), each (n, 4), from a CPG trajectory (section 6.3).
 
     The rules assume an oscillation of amplitude 1, so x and dx/dt are divided by sqrt(mu).
+    ``stance_frequency="omega_swing"`` applies section 6.3 as printed, whose stance (dx > 0) falls in the
+    y < 0 half-cycle that Eq. 3 runs at omega_swing. ``"omega_stance"`` mirrors the mapping (x -> -x) so that
+    the leg is on the ground during the y > 0 half-cycle, the one Eq. 3 names stance.
     """
+    if stance_frequency not in STANCE_FREQUENCIES:
+        raise ValueError(f"stance_frequency must be one of {', '.join(STANCE_FREQUENCIES)}")
     dx, _ = network.derivatives(np.asarray(x), np.asarray(y))
-    scale = 1.0 / math.sqrt(network.mu)
+    scale = (1.0 if stance_frequency == "omega_swing" else -1.0) / math.sqrt(network.mu)
     xn = np.asarray(x) * scale
     return (
         hip_commands(xn, amplitude, offset_fore, offset_hind),

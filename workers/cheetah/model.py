@@ -4,9 +4,11 @@ The static file ``models/cheetah/cheetah.xml`` holds the robot; this module edit
 before compiling, so that the campaign's world settings (fore/hind spring stiffness in N/m, foot friction)
 reach the physics, and caches one compiled ``MjModel`` per world in the process.
 
-"Infinite" friction (the report's friction coefficient -1, section 8.1) is represented by a foot friction of
-``INFINITE_FRICTION`` with elliptic friction cones, a high ``impratio`` and stiff foot contacts, which together
-hold a loaded foot in place (slip of well under a millimetre per step, see ``tests/cheetah``).
+Every world uses elliptic friction cones with ``impratio`` 10 (in the MJCF): with MuJoCo's default pyramidal
+cones and impratio 1 a loaded foot creeps (about 2 cm in 0.3 s under a sideways load of a fifth of the normal
+force at friction 1), which ODE's Coulomb friction in the report's Webots model does not do. "Infinite"
+friction (the report's coefficient -1, section 8.1) is a foot friction of ``INFINITE_FRICTION`` with
+``INFINITE_IMPRATIO`` and stiffer foot contacts.
 """
 
 from __future__ import annotations
@@ -78,7 +80,6 @@ def build_spec(world: CheetahWorld) -> mujoco.MjSpec:
         else:
             foot.friction[0] = world.foot_friction
     if world.infinite_friction:
-        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         spec.option.impratio = INFINITE_IMPRATIO
     return spec
 

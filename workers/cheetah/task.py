@@ -17,13 +17,21 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from workers.cheetah.cpg import GAITS, MAX_RETRACT, MIN_RETRACT, HopfNetwork, servo_commands, trajectory
+from workers.cheetah.cpg import (
+    GAITS,
+    MAX_RETRACT,
+    MIN_RETRACT,
+    STANCE_FREQUENCIES,
+    HopfNetwork,
+    servo_commands,
+    trajectory,
+)
 from workers.cheetah.model import BODY_LENGTH, CheetahWorld, indices, load_model
 from workers.physics import check_health, warning_counts
 from workers.tasks.base import (
@@ -40,10 +48,34 @@ from workers.tasks.base import (
 #: pace: p3 (10, 17, 3.1) with the offsets of p1/p2 (its offset optimum is only shown in Fig. 9c);
 #: trot: t3 (10, 23, 1.7), offset optimum (0, 0); bound: b3 (25, 15, 2.1), offset optimum (0, 0).
 BASE_PARAMETERS: dict[str, dict[str, float]] = {
-    "walk": {"omega_swing": 8.0, "omega_stance": 3.0, "amplitude": 0.9, "offset_fore": 0.2, "offset_hind": -0.2},
-    "pace": {"omega_swing": 10.0, "omega_stance": 17.0, "amplitude": 3.1, "offset_fore": 0.37, "offset_hind": 0.12},
-    "trot": {"omega_swing": 10.0, "omega_stance": 23.0, "amplitude": 1.7, "offset_fore": 0.0, "offset_hind": 0.0},
-    "bound": {"omega_swing": 25.0, "omega_stance": 15.0, "amplitude": 2.1, "offset_fore": 0.0, "offset_hind": 0.0},
+    "walk": {
+        "omega_swing": 8.0,
+        "omega_stance": 3.0,
+        "amplitude": 0.9,
+        "offset_fore": 0.2,
+        "offset_hind": -0.2,
+    },
+    "pace": {
+        "omega_swing": 10.0,
+        "omega_stance": 17.0,
+        "amplitude": 3.1,
+        "offset_fore": 0.37,
+        "offset_hind": 0.12,
+    },
+    "trot": {
+        "omega_swing": 10.0,
+        "omega_stance": 23.0,
+        "amplitude": 1.7,
+        "offset_fore": 0.0,
+        "offset_hind": 0.0,
+    },
+    "bound": {
+        "omega_swing": 25.0,
+        "omega_stance": 15.0,
+        "amplitude": 2.1,
+        "offset_fore": 0.0,
+        "offset_hind": 0.0,
+    },
 }
 
 #: (low, high, description). The bounds cover every value of Tables 1 and 2 and the ranges of section 7.
@@ -68,15 +100,16 @@ class CheetahRun(Task):
 
     name = "cheetah.run"
     failure_score = 0.0
-    option_defaults: dict[str, Any] = {
+    option_defaults: ClassVar[dict[str, Any]] = {
         "gait": "trot",
         "settle_s": 5.0,
         "actuate_s": 20.0,
         "min_retract": MIN_RETRACT,
         "max_retract": MAX_RETRACT,
         "cpg_substeps": 1,
+        "stance_frequency": "omega_swing",
     }
-    world_defaults: dict[str, Any] = {
+    world_defaults: ClassVar[dict[str, Any]] = {
         "spring_fore": 3000.0,
         "spring_hind": 5000.0,
         "foot_friction": 1.0,
@@ -85,13 +118,20 @@ class CheetahRun(Task):
     def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
         resolved = super().resolve_options(options)
         if resolved["gait"] not in GAITS:
-            raise TaskOptionError("gait", f"unknown gait {resolved['gait']!r}; expected one of {', '.join(GAITS)}")
+            raise TaskOptionError(
+                "gait", f"unknown gait {resolved['gait']!r}; expected one of {', '.join(GAITS)}"
+            )
         if resolved["settle_s"] < 0:
             raise TaskOptionError("settle_s", "must not be negative")
         if resolved["actuate_s"] <= 0:
             raise TaskOptionError("actuate_s", "must be positive")
         if not resolved["max_retract"] <= resolved["min_retract"] <= 0:
             raise TaskOptionError("min_retract", "need max_retract <= min_retract <= 0 (compressions, m)")
+        if resolved["stance_frequency"] not in STANCE_FREQUENCIES:
+            raise TaskOptionError(
+                "stance_frequency",
+                f"expected one of {', '.join(STANCE_FREQUENCIES)}, got {resolved['stance_frequency']!r}",
+            )
         if not 1 <= resolved["cpg_substeps"] <= 64:
             raise TaskOptionError("cpg_substeps", "must be between 1 and 64")
         return resolved
@@ -102,12 +142,16 @@ class CheetahRun(Task):
             if resolved[key] <= 0:
                 raise TaskOptionError(f"world.{key}", "must be positive (N/m)")
         if resolved["foot_friction"] == 0:
-            raise TaskOptionError("world.foot_friction", "must be positive, or negative for infinite friction")
+            raise TaskOptionError(
+                "world.foot_friction", "must be positive, or negative for infinite friction"
+            )
         return resolved
 
     def parameters(self, options: dict[str, Any]) -> tuple[Parameter, ...]:
         base = BASE_PARAMETERS[options.get("gait", self.option_defaults["gait"])]
-        return tuple(Parameter(name, low, high, base[name], text) for name, (low, high, text) in BOUNDS.items())
+        return tuple(
+            Parameter(name, low, high, base[name], text) for name, (low, high, text) in BOUNDS.items()
+        )
 
     def evaluate(
         self,
@@ -149,6 +193,7 @@ class CheetahRun(Task):
             offset_hind=float(params["offset_hind"]),
             min_retract=opts["min_retract"],
             max_retract=opts["max_retract"],
+            stance_frequency=opts["stance_frequency"],
         )
         idx = indices(model)
         controls = np.zeros((n_total, model.nu))
@@ -172,8 +217,13 @@ def _rollout(model: mujoco.MjModel, controls: np.ndarray, deadline: float | None
     before = warning_counts(data)
     for start in range(0, n_total, chunk):
         stop = min(n_total, start + chunk)
-        out, _ = rollout.rollout(
-            model, data, state, controls[None, start:stop], initial_warmstart=warmstart, state=states[None, start:stop]
+        rollout.rollout(
+            model,
+            data,
+            state,
+            controls[None, start:stop],
+            initial_warmstart=warmstart,
+            state=states[None, start:stop],
         )
         check_health(data, before)
         if not np.isfinite(states[start:stop]).all():
@@ -181,7 +231,9 @@ def _rollout(model: mujoco.MjModel, controls: np.ndarray, deadline: float | None
         state = states[stop - 1]
         warmstart[0] = data.qacc_warmstart
         if deadline is not None and time.monotonic() > deadline:
-            raise TrialTimeoutError(f"ran past the deadline at t={data.time:.3f} s of {n_total * model.opt.timestep} s")
+            raise TrialTimeoutError(
+                f"ran past the deadline at t={data.time:.3f} s of {n_total * model.opt.timestep} s"
+            )
     return states
 
 

@@ -75,7 +75,8 @@ class BeaconWalkTask(Task):
     }
     world_defaults: ClassVar[dict[str, Any]] = {
         "floor_friction": 1.0,
-        "supervisor": True,
+        # 0: the simulation's supervisor puts the robot back up at once; > 0: a get-up motion's duration
+        # (the "real" world), added to the trial clock for every fall.
         "getup_time_s": 0.0,
     }
 

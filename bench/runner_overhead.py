@@ -1,0 +1,156 @@
+"""What the runner costs beside the trials themselves: prints figures, asserts nothing.
+
+    python -m bench.runner_overhead                 # all three scenarios, 2 workers
+    python -m bench.runner_overhead --only trivial  # one of: sleep, trivial, cpu
+
+Scenarios (issue 4, "Measure"):
+
+* ``sleep``: bench.sphere trials that each sleep 50 ms, on 2 workers; wall time against the ideal
+  ``trials x 50 ms / workers``. Target <= 1.10x.
+* ``trivial``: trials that do next to nothing; the runner's cost per trial, amortised. Target <= 2 ms.
+* ``cpu``: a CPU-bound trial (``busy_s``) on 1 and on 2 workers; the speedup. Target >= 1.8x (the machine's
+  cores are shared with whatever else runs, so read it as a lower bound).
+
+Each scenario is measured through a *mode*: ``executor`` times ``RayExecutor.run`` alone, with its actors
+already up (a campaign pays the actor start once; it is printed separately). A ``loop`` mode that times the
+same trials through the coordinator and the store plugs into ``MODES`` with the same signature.
+
+The machine is noisy (10-40 % between passes): compare the ratios printed in one run, not absolute times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from campaign.executors.inline import InlineExecutor
+from campaign.executors.ray_executor import RayExecutor
+from workers.contract import TrialOutcome, TrialSpec
+
+
+@dataclass(frozen=True)
+class Timing:
+    wall_s: float
+    trials: int
+    calls: int
+    startup_s: float
+
+
+#: A mode runs ``specs`` on ``workers`` workers and says how long it took.
+Mode = Callable[[list[TrialSpec], int, dict[str, Any]], Timing]
+
+
+def time_executor(specs: list[TrialSpec], workers: int, executor_options: dict[str, Any]) -> Timing:
+    """Time one ``run`` over ``specs``, after a warm-up that brings every actor up."""
+    with RayExecutor(workers=workers, **executor_options) as executor:
+        start = time.perf_counter()
+        deadline = time.monotonic() + 60
+        warm_up = [_sphere(-1 - i, {}) for i in range(workers)]
+        while len(executor.worker_pids()) < workers and time.monotonic() < deadline:
+            _drain(executor.run(warm_up))
+        startup = time.perf_counter() - start
+        calls_before = executor.stats.calls
+        start = time.perf_counter()
+        outcomes = _drain(executor.run(specs))
+        wall = time.perf_counter() - start
+        calls = executor.stats.calls - calls_before
+    bad = [o for o in outcomes if o.status != "ok"]
+    if len(outcomes) != len(specs) or bad:
+        raise SystemExit(f"benchmark trials did not all succeed: {len(outcomes)} outcomes, {bad[:3]}")
+    return Timing(wall_s=wall, trials=len(specs), calls=calls, startup_s=startup)
+
+
+MODES: dict[str, Mode] = {"executor": time_executor}
+
+
+def _drain(items: Any) -> list[TrialOutcome]:
+    return [item for item in items if isinstance(item, TrialOutcome)]
+
+
+def _sphere(trial_id: int, options: dict[str, float]) -> TrialSpec:
+    return TrialSpec(trial_id, "bench.sphere", {"x0": 0.5, "x1": -0.5}, seed=trial_id, options=options)
+
+
+def _specs(n: int, **options: float) -> list[TrialSpec]:
+    return [_sphere(i, options) for i in range(n)]
+
+
+def scenario_sleep(mode: Mode, workers: int, scale: float) -> None:
+    n = int(200 * scale)
+    delay = 0.05
+    ideal = n * delay / workers
+    for label, options in (("adaptive batches", {}), ("one trial per call", {"batch_size": 1})):
+        t = mode(_specs(n, delay_s=delay), workers, options)
+        print(
+            f"sleep   {n} x {delay * 1e3:.0f} ms on {workers} workers, {label}: {t.wall_s:.2f} s, "
+            f"ideal {ideal:.2f} s, ratio {t.wall_s / ideal:.3f}x (target <= 1.10), {t.calls} calls, "
+            f"actor start {t.startup_s:.2f} s"
+        )
+
+
+def scenario_trivial(mode: Mode, workers: int, scale: float) -> None:
+    specs = _specs(int(5000 * scale))
+    start = time.perf_counter()
+    _drain(InlineExecutor().run(specs))
+    inline = (time.perf_counter() - start) / len(specs)
+    print(f"trivial the trial itself, inline in this process: {inline * 1e3:.3f} ms per trial")
+    for label, n, options in (
+        ("adaptive batches", int(5000 * scale), {}),
+        ("one trial per call", int(500 * scale), {"batch_size": 1}),
+    ):
+        t = mode(_specs(n), workers, options)
+        print(
+            f"trivial {n} trials on {workers} workers, {label}: {t.wall_s:.2f} s, "
+            f"{t.wall_s / n * 1e3:.3f} ms per trial (target <= 2), {t.calls} calls"
+        )
+
+
+def scenario_cpu(mode: Mode, workers: int, scale: float) -> None:
+    n = int(60 * scale)
+    busy = 0.05
+    one = mode(_specs(n, busy_s=busy), 1, {})
+    many = mode(_specs(n, busy_s=busy), workers, {})
+    print(
+        f"cpu     {n} x {busy * 1e3:.0f} ms busy: 1 worker {one.wall_s:.2f} s, {workers} workers "
+        f"{many.wall_s:.2f} s, speedup {one.wall_s / many.wall_s:.2f}x (target >= 1.8; cores: "
+        f"{os.cpu_count()}, load average {os.getloadavg()[0]:.1f})"
+    )
+
+
+SCENARIOS = {"sleep": scenario_sleep, "trivial": scenario_trivial, "cpu": scenario_cpu}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=sorted(SCENARIOS), action="append", help="repeatable")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--mode", choices=sorted(MODES), default="executor")
+    parser.add_argument("--scale", type=float, default=1.0, help="multiply the number of trials")
+    args = parser.parse_args()
+
+    import ray
+
+    start = time.perf_counter()
+    # One instance for every scenario, so that each executor joins it and none pays ray.init.
+    ray.init(
+        address="local",
+        num_cpus=args.workers,
+        include_dashboard=False,
+        log_to_driver=False,
+        logging_level=logging.WARNING,
+    )
+    print(f"ray.init {time.perf_counter() - start:.2f} s (paid once per campaign, not counted below)")
+    try:
+        for name in args.only or list(SCENARIOS):
+            SCENARIOS[name](MODES[args.mode], args.workers, args.scale)
+    finally:
+        ray.shutdown()
+
+
+if __name__ == "__main__":
+    main()

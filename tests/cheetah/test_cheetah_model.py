@@ -1,0 +1,122 @@
+"""The Cheetah MJCF: it loads in every world, stands without actuation, and its legs behave as springs."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from workers.cheetah.model import (
+    INFINITE_FRICTION,
+    LEGS,
+    CheetahWorld,
+    indices,
+    load_model,
+    spring_compression,
+)
+from workers.physics import check_health
+
+NAIVE = CheetahWorld()  # Table 1: 3000 / 5000 N/m, friction 1
+SOFT_STICKY = CheetahWorld(2100.0, 3500.0, -1.0)  # Table 2: softer springs, "infinite" friction
+
+
+def settle(model: mujoco.MjModel, seconds: float) -> mujoco.MjData:
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, nstep=round(seconds / model.opt.timestep))
+    check_health(data)
+    return data
+
+
+def upright(data: mujoco.MjData) -> float:
+    qx, qy = data.qpos[4], data.qpos[5]
+    return 1.0 - 2.0 * (qx * qx + qy * qy)
+
+
+@pytest.mark.parametrize("world", [NAIVE, SOFT_STICKY], ids=["naive", "soft_sticky"])
+def test_world_settings_reach_the_compiled_model(world: CheetahWorld) -> None:
+    model = load_model(world)
+    idx = indices(model)
+    assert model.nu == 8 and len(LEGS) == 4
+    stiffness = model.tendon_stiffness[list(idx.spring_tendon)]
+    assert stiffness.tolist() == [world.spring_fore] * 2 + [world.spring_hind] * 2
+    friction = model.geom_friction[list(idx.foot_geom), 0]
+    expected = INFINITE_FRICTION if world.infinite_friction else world.foot_friction
+    assert np.allclose(friction, expected)
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert np.allclose(model.actuator_forcerange[list(idx.hip_ctrl)], [-0.95, 0.95])
+
+
+def test_models_are_cached_per_world() -> None:
+    assert load_model(CheetahWorld()) is load_model(NAIVE)
+    assert load_model(SOFT_STICKY) is not load_model(NAIVE)
+
+
+@pytest.mark.parametrize("world", [NAIVE, SOFT_STICKY], ids=["naive", "soft_sticky"])
+def test_it_stands_five_seconds_without_actuation(world: CheetahWorld) -> None:
+    model = load_model(world)
+    data = settle(model, 5.0)
+    idx = indices(model)
+    assert upright(data) > 0.99
+    assert 0.15 < data.qpos[2] < 0.19
+    assert abs(data.qpos[0]) < 0.01 and abs(data.qpos[1]) < 0.01
+    touching = {g for c in data.contact[: data.ncon] for g in (c.geom1, c.geom2)}
+    assert set(idx.foot_geom) <= touching, "all four feet carry the body"
+    assert np.abs(data.qvel).max() < 1e-3, "at rest"
+    # the springs carry the weight: every leg is compressed a little, none is at its flexion stop
+    compression = spring_compression(model, data)
+    assert np.all(compression < -1e-4) and np.all(compression > -0.004)
+
+
+def test_a_leg_compresses_under_load_and_recovers() -> None:
+    model = load_model(NAIVE)
+    data = settle(model, 1.0)
+    unloaded = spring_compression(model, data).copy()
+    torso = indices(model).torso_body
+    data.xfrc_applied[torso, 2] = -20.0  # twice the robot's weight, pushing down
+    mujoco.mj_step(model, data, nstep=round(0.5 / model.opt.timestep))
+    loaded = spring_compression(model, data).copy()
+    idx = indices(model)
+    knee = data.qpos[list(idx.knee_qpos)]
+    ankle = np.array([data.qpos[model.jnt_qposadr[model.joint(f"{leg}_ankle").id]] for leg in LEGS])
+    data.xfrc_applied[torso, 2] = 0.0
+    mujoco.mj_step(model, data, nstep=round(1.0 / model.opt.timestep))
+    check_health(data)
+    recovered = spring_compression(model, data)
+    # three times the load (weight + 2 weights) on linear springs: about three times the compression
+    assert np.all(loaded < 2.0 * unloaded) and np.all(loaded > 4.5 * unloaded), (loaded, unloaded)
+    assert np.allclose(recovered, unloaded, atol=2e-4), "and extends back by itself"
+    assert np.allclose(ankle, -knee, atol=5e-3), "segment 3 stays parallel to segment 1 (pantograph)"
+
+
+def test_the_cable_pulls_but_never_pushes() -> None:
+    model = load_model(NAIVE)
+    data = settle(model, 1.0)
+    idx = indices(model)
+    rest = spring_compression(model, data).copy()
+    data.ctrl[list(idx.knee_ctrl)] = -0.008
+    mujoco.mj_step(model, data, nstep=round(0.5 / model.opt.timestep))
+    pulled = spring_compression(model, data).copy()
+    assert np.all(pulled < -0.006), "the cable retracts every leg towards the commanded compression"
+    assert np.all(data.actuator_force[list(idx.knee_ctrl)] < 0)
+    data.ctrl[list(idx.knee_ctrl)] = 0.0
+    mujoco.mj_step(model, data, nstep=round(1.0 / model.opt.timestep))
+    assert np.all(data.actuator_force[list(idx.knee_ctrl)] == 0.0), "a slack cable exerts no force"
+    # the springs extend the legs again (the feet now stand a little apart, so the load shares differ slightly)
+    assert np.allclose(spring_compression(model, data), rest, atol=5e-4)
+
+
+@pytest.mark.parametrize("world", [NAIVE, SOFT_STICKY], ids=["naive", "soft_sticky"])
+def test_loaded_feet_do_not_creep_below_the_friction_limit(world: CheetahWorld) -> None:
+    """A forward push of a fifth of the normal load moves the feet by millimetres only (rolling and foot-spring
+    deflection), as Coulomb friction would; MuJoCo's default contact settings let them creep centimetres."""
+    model = load_model(world)
+    data = settle(model, 0.5)
+    feet = list(indices(model).foot_geom)
+    start = data.geom_xpos[feet, 0].copy()
+    torso = indices(model).torso_body
+    data.xfrc_applied[torso, 0] = 6.0
+    data.xfrc_applied[torso, 2] = -20.0
+    mujoco.mj_step(model, data, nstep=round(0.3 / model.opt.timestep))
+    assert np.abs(data.geom_xpos[feet, 0] - start).max() < 0.004
+    mu = {float(c.friction[0]) for c in data.contact[: data.ncon]}
+    assert mu == {INFINITE_FRICTION if world.infinite_friction else world.foot_friction}
