@@ -9,11 +9,12 @@ closes the generation. Killed at any point, the next run finds the same store an
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -32,6 +33,8 @@ from workers.tasks import get_task
 #: Outcomes are written when this many have arrived, or when FLUSH_SECONDS passed since the last write.
 FLUSH_OUTCOMES = 256
 FLUSH_SECONDS = 0.5
+#: A lost store connection is retried this many times in a row, with backoff, before the run gives up.
+RECONNECT_ATTEMPTS = 8
 
 
 class Progress(Protocol):
@@ -203,10 +206,22 @@ class CampaignRunner:
         try:
             with LeaseKeeper(self.store, lease) as keeper:
                 reason = None
+                lost = 0
                 while reason is None:
                     if keeper.error is not None:
                         raise keeper.error
-                    reason, ran = self._turn(info, lease)
+                    try:
+                        reason, ran = self._turn(info, lease)
+                    except StoreConnectionError as exc:
+                        # Every turn starts from what the store holds, so a turn cut short by a lost
+                        # connection is simply taken again on a new one.
+                        lost += 1
+                        if lost > RECONNECT_ATTEMPTS:
+                            raise
+                        self.progress.message(f"store connection lost ({exc}); reconnecting")
+                        time.sleep(min(0.2 * 2**lost, 5.0))
+                        continue
+                    lost = 0
                     generations_run += ran
         except Interrupted:
             repo.release_lease(self.store, lease, status="stopped")
@@ -284,10 +299,19 @@ class CampaignRunner:
             return
         if self.stop_flag.is_set():
             raise Interrupted(self.stop_flag.signal_name or "SIGINT")
+        remaining = {t.id for t in pending}
+        stream = self.executor.run(self._trial_spec(t) for t in pending)
+        with contextlib.closing(stream):
+            self._consume(lease, stream, remaining)
+        if self.stop_flag.is_set():
+            raise Interrupted(self.stop_flag.signal_name or "SIGINT")
+        if remaining:
+            raise RuntimeError(f"executor {self.executor.name} returned without outcomes for {len(remaining)} trials")
+
+    def _consume(self, lease: Lease, stream: Iterator[TrialOutcome | Retry], remaining: set[int]) -> None:
         buffer: list[TrialOutcome] = []
         last_flush = time.monotonic()
-        remaining = {t.id for t in pending}
-        for item in self.executor.run(self._trial_spec(t) for t in pending):
+        for item in stream:
             if isinstance(item, Retry):
                 self._flush(lease, buffer)
                 repo.bump_attempt(self.store, lease, item.trial_id, item.attempt)
@@ -301,10 +325,6 @@ class CampaignRunner:
             if self.stop_flag.is_set():
                 break
         self._flush(lease, buffer)
-        if self.stop_flag.is_set():
-            raise Interrupted(self.stop_flag.signal_name or "SIGINT")
-        if remaining:
-            raise RuntimeError(f"executor {self.executor.name} returned without outcomes for {len(remaining)} trials")
 
     def _flush(self, lease: Lease, buffer: list[TrialOutcome]) -> None:
         if not buffer:

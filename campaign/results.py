@@ -38,7 +38,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import InstrumentedAttribute, Session
 
-from campaign.errors import UsageError
+from campaign.errors import StoreError, UsageError
 from campaign.store.engine import Store, open_store
 from campaign.store.models import Campaign, Generation, Individual, Trial
 
@@ -199,8 +199,8 @@ class _Reader:
         if table == "trials":
             columns.update(self._individual_columns(columns["individual_id"], campaign_id, generation, numbers))
         if table != "generations":
-            columns["generation"] = [numbers[g] for g in columns["generation_id"]]
-        columns["campaign"] = [self.names[c] for c in columns["campaign_id"]]
+            columns["generation"] = _lookup(numbers, columns["generation_id"])
+        columns["campaign"] = _lookup(self.names, columns["campaign_id"])
         return _dataframe(columns, first=["campaign", "generation", "member"])
 
     def _campaign_id(self, name: str | None) -> int | None:
@@ -222,7 +222,7 @@ class _Reader:
         return dict(self.connection.execute(query).all())
 
     def _individual_columns(
-        self, individual_ids: Sequence[int], campaign_id: int | None, generation: int | None, numbers: Mapping[int, int]
+        self, individual_ids: np.ndarray, campaign_id: int | None, generation: int | None, numbers: Mapping[int, int]
     ) -> Columns:
         """``member`` and ``param.*`` for each trial: read once per individual, spread over its repeats."""
         where = _scope(Individual, campaign_id, list(numbers) if generation is not None else None)
@@ -233,7 +233,9 @@ class _Reader:
             keep_text=False,
         )
         at = pd.Index(found.pop("individual_id")).get_indexer(individual_ids)
-        return {key: _take(values, at) for key, values in found.items()}
+        if (at < 0).any():
+            raise StoreError("a trial refers to an individual that is not in the store")
+        return {key: np.asarray(values).take(at) for key, values in found.items()}
 
     def _fetch(
         self,
@@ -256,7 +258,8 @@ class _Reader:
             if keep_text:
                 columns[key] = list(values[offset])
             if prefix:
-                columns.update(_expand(_decode_many(values[offset]), prefix))
+                expanded = _expand(_decode_many(values[offset]))
+                columns.update({f"{prefix}{c}": expanded[c].to_numpy() for c in expanded.columns})
         return columns
 
     def _readable(self, column: Attribute) -> ColumnElement[Any]:
@@ -282,27 +285,32 @@ def _decode_many(texts: Sequence[str | None]) -> list[Any]:
         return json.loads(joined)
 
 
-def _expand(documents: list[Any], prefix: str) -> Columns:
-    """JSON objects -> one list per key (in first-seen order), None where a document lacks that key."""
+def _expand(documents: list[Any]) -> pd.DataFrame:
+    """JSON objects -> one column per key (first-seen order), missing where a document lacks the key.
+
+    pandas builds this from the dicts in one pass of compiled code, several times faster than filling one
+    Python list per key and converting those.
+    """
     rows = [d if type(d) is dict else {} for d in documents]
-    keys: dict[str, Any] = {}
-    for row in rows:
-        keys.update(row)
-    return {f"{prefix}{key}": [row.get(key) for row in rows] for key in keys}
+    frame = pd.DataFrame(rows) if rows else pd.DataFrame()
+    return frame
 
 
-def _take(values: list[Any], at: np.ndarray) -> list[Any]:
-    """``values[at]``, with None where ``at`` is -1 (a trial whose individual was not read)."""
-    array = np.empty(len(values) + 1, dtype=object)
-    array[:-1] = values
-    return array[at].tolist()
+def _lookup(mapping: Mapping[int, Any], ids: np.ndarray) -> Any:
+    """``mapping[id]`` for each of ``ids`` (all of them present), vectorised."""
+    positions = pd.Index(list(mapping), dtype="int64").get_indexer(ids)
+    if (positions < 0).any():  # foreign keys forbid it; a silent wrong value would be worse than failing
+        raise StoreError("a row refers to a campaign or generation that is not in the store")
+    return pd.Series(list(mapping.values())).take(positions).array
 
 
 def _converter(column: Attribute) -> Callable[[Sequence[Any]], Any]:
     """How the values of one store column become a frame column of the right dtype."""
     kind, nullable = column.type, column.expression.nullable
     if isinstance(kind, DateTime):
-        return lambda values: pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601").astype(TIMESTAMP).array
+        return lambda values: (
+            pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601").astype(TIMESTAMP).array
+        )
     if isinstance(kind, Boolean):
         return lambda values: pd.array(list(values), dtype="boolean")
     if isinstance(kind, Integer):

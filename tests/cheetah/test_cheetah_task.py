@@ -104,3 +104,20 @@ def test_a_diverging_simulation_is_reported_as_diverged() -> None:
 def test_a_trial_past_its_deadline_times_out() -> None:
     outcome = run_trial(spec("trot", limits={"timeout_s": 1e-9}))
     assert outcome.status == "timeout"
+
+
+def test_the_chunked_rollout_equals_a_plain_step_loop_bit_for_bit() -> None:
+    import mujoco
+
+    from workers.cheetah.model import CheetahWorld, load_model
+    from workers.cheetah.task import _rollout
+
+    model = load_model(CheetahWorld())
+    params = {p.name: p.base for p in RUN.parameters({"gait": "pace"})}
+    controls, _ = RUN._controls(model, params, RUN.resolve_options({"gait": "pace", **SHORT}))
+    states = _rollout(model, controls, deadline=None)  # 750 steps: three chunks
+    data = mujoco.MjData(model)
+    for row in controls:
+        data.ctrl[:] = row
+        mujoco.mj_step(model, data)
+    assert (states[-1, 1 : 1 + model.nq] == data.qpos).all()
