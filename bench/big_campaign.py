@@ -47,9 +47,21 @@ def build(store: Store, generations: int, population: int, repeats: int) -> int:
         gen_base = (conn.scalar(select(func.max(Generation.id))) or 0) + 1
         campaign_id = conn.execute(
             insert(Campaign).returning(Campaign.id),
-            {"name": NAME, "description": "bench", "task": "bench.sphere", "strategy": "es", "spec_text": "",
-             "spec_json": {}, "spec_hash": "0" * 64, "seed": 1, "status": "finished", "versions": {},
-             "epoch": 1, "created_at": start, "updated_at": start},
+            {
+                "name": NAME,
+                "description": "bench",
+                "task": "bench.sphere",
+                "strategy": "es",
+                "spec_text": "",
+                "spec_json": {},
+                "spec_hash": "0" * 64,
+                "seed": 1,
+                "status": "finished",
+                "versions": {},
+                "epoch": 1,
+                "created_at": start,
+                "updated_at": start,
+            },
         ).scalar_one()
     best_fitness, best_id = -1e300, None
     trial_id, individual_id = base, ind_base
@@ -59,9 +71,18 @@ def build(store: Store, generations: int, population: int, repeats: int) -> int:
         ids = list(range(individual_id, individual_id + population))
         top = max(range(population), key=lambda m: (fitness[m], -m))
         individuals = [
-            {"id": ids[m], "campaign_id": campaign_id, "generation_id": generation_id, "member": m,
-             "params": {p: rng.uniform(-1, 1) for p in PARAMS}, "origin": "sampled", "status": "done",
-             "fitness": fitness[m], "successes": repeats // 2, "repeats": repeats}
+            {
+                "id": ids[m],
+                "campaign_id": campaign_id,
+                "generation_id": generation_id,
+                "member": m,
+                "params": {p: rng.uniform(-1, 1) for p in PARAMS},
+                "origin": "sampled",
+                "status": "done",
+                "fitness": fitness[m],
+                "successes": repeats // 2,
+                "repeats": repeats,
+            }
             for m in range(population)
         ]
         trials = []
@@ -69,22 +90,53 @@ def build(store: Store, generations: int, population: int, repeats: int) -> int:
             for r in range(repeats):
                 when = start + timedelta(seconds=trial_id)
                 trials.append(
-                    {"id": trial_id, "campaign_id": campaign_id, "generation_id": generation_id,
-                     "individual_id": ids[m], "repeat": r, "seed": trial_id * 7919, "status": "ok", "attempt": 0,
-                     "fitness": fitness[m] + 0.01 * r, "score": fitness[m] + 0.01 * r, "success": r % 2 == 0,
-                     "falls": r % 3, "metrics": {k: rng.random() for k in METRICS}, "sim_seconds": 60.0,
-                     "wall_seconds": 2.5, "started_at": when, "finished_at": when})
+                    {
+                        "id": trial_id,
+                        "campaign_id": campaign_id,
+                        "generation_id": generation_id,
+                        "individual_id": ids[m],
+                        "repeat": r,
+                        "seed": trial_id * 7919,
+                        "status": "ok",
+                        "attempt": 0,
+                        "fitness": fitness[m] + 0.01 * r,
+                        "score": fitness[m] + 0.01 * r,
+                        "success": r % 2 == 0,
+                        "falls": r % 3,
+                        "metrics": {k: rng.random() for k in METRICS},
+                        "sim_seconds": 60.0,
+                        "wall_seconds": 2.5,
+                        "started_at": when,
+                        "finished_at": when,
+                    }
+                )
                 trial_id += 1
         with store.session() as session:
             conn = session.connection()
-            conn.execute(insert(Generation), {
-                "id": generation_id, "campaign_id": campaign_id, "number": g, "status": "closed",
-                "ask_state": {"g": g}, "state": {"g": g + 1}, "population": population,
-                "trials_total": population * repeats, "trials_done": population * repeats,
-                "successes": population * ((repeats + 1) // 2), "failures": 0, "best_fitness": fitness[top],
-                "mean_fitness": sum(fitness) / population, "created_at": start, "closed_at": start})
+            conn.execute(
+                insert(Generation),
+                {
+                    "id": generation_id,
+                    "campaign_id": campaign_id,
+                    "number": g,
+                    "status": "closed",
+                    "ask_state": {"g": g},
+                    "state": {"g": g + 1},
+                    "population": population,
+                    "trials_total": population * repeats,
+                    "trials_done": population * repeats,
+                    "successes": population * ((repeats + 1) // 2),
+                    "failures": 0,
+                    "best_fitness": fitness[top],
+                    "mean_fitness": sum(fitness) / population,
+                    "created_at": start,
+                    "closed_at": start,
+                },
+            )
             conn.execute(insert(Individual), individuals)
-            conn.execute(update(Generation).where(Generation.id == generation_id).values(best_individual_id=ids[top]))
+            conn.execute(
+                update(Generation).where(Generation.id == generation_id).values(best_individual_id=ids[top])
+            )
             for i in range(0, len(trials), CHUNK):
                 conn.execute(insert(Trial), trials[i : i + CHUNK])
         if fitness[top] > best_fitness:
@@ -92,12 +144,14 @@ def build(store: Store, generations: int, population: int, repeats: int) -> int:
         individual_id += population
     with store.session() as session:
         session.execute(
-            update(Campaign).where(Campaign.id == campaign_id)
+            update(Campaign)
+            .where(Campaign.id == campaign_id)
             .values(best_fitness=best_fitness, best_individual_id=best_id)
         )
         if store.backend == "postgresql":
             for table in ("generations", "individuals", "trials"):
-                session.execute(text(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), max(id)) FROM {table}"))
+                sequence = f"pg_get_serial_sequence('{table}', 'id')"
+                session.execute(text(f"SELECT setval({sequence}, max(id)) FROM {table}"))
             session.execute(text("ANALYZE"))
     return trial_id - base
 
@@ -129,7 +183,8 @@ def measure(store: Store, generations: int) -> None:
             return session.execute(
                 select(Individual.id, Individual.fitness, Individual.params)
                 .where(Individual.campaign_id == info.id, Individual.fitness.is_not(None))
-                .order_by(Individual.fitness.desc(), Individual.id).limit(1)
+                .order_by(Individual.fitness.desc(), Individual.id)
+                .limit(1)
             ).one()
 
     print(f"store: {store.backend}")
@@ -142,12 +197,18 @@ def measure(store: Store, generations: int) -> None:
     timed(f"results.trials({NAME!r}, generation={middle})", lambda: reader.trials(NAME, middle))
     timed(f"results.individuals({NAME!r}, generation={middle})", lambda: reader.individuals(NAME, middle))
     timed(f"results.generations({NAME!r})", lambda: reader.generations(NAME))
-    timed("view generation_summary, one campaign",
-          lambda: reader.sql("SELECT * FROM generation_summary WHERE campaign = :c", c=NAME), repeat=1)
-    timed("view best_individuals, one campaign",
-          lambda: reader.sql("SELECT * FROM best_individuals WHERE campaign = :c", c=NAME), repeat=1)
-    timed("view trials_flat, one generation",
-          lambda: reader.sql("SELECT * FROM trials_flat WHERE campaign = :c AND generation = :g", c=NAME, g=middle))
+    timed(
+        "view generation_summary, one campaign",
+        lambda: reader.sql("SELECT * FROM generation_summary WHERE campaign = :c", c=NAME),
+        repeat=1,
+    )
+    timed(
+        "view best_individuals, one campaign",
+        lambda: reader.sql("SELECT * FROM best_individuals WHERE campaign = :c", c=NAME),
+        repeat=1,
+    )
+    one_generation = "SELECT * FROM trials_flat WHERE campaign = :c AND generation = :g"
+    timed("view trials_flat, one generation", lambda: reader.sql(one_generation, c=NAME, g=middle))
     timed(f"results.individuals({NAME!r})", lambda: reader.individuals(NAME), repeat=1)
     timed(f"results.trials({NAME!r}) (every trial)", lambda: reader.trials(NAME), repeat=1)
 
@@ -174,7 +235,9 @@ def scratch_store(args: argparse.Namespace) -> Iterator[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--store", help="store URL (default: a SQLite file in a temporary folder)")
     parser.add_argument("--pg", action="store_true", help="use a scratch PostgreSQL database")
     parser.add_argument("--keep", action="store_true", help="keep the scratch PostgreSQL database")

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -145,11 +146,13 @@ def main() -> None:
         logging_level=logging.WARNING,
     )
     print(f"ray.init {time.perf_counter() - start:.2f} s (paid once per campaign, not counted below)")
+    session_dir = ray._private.worker._global_node.get_session_dir_path()
     try:
         for name in args.only or list(SCENARIOS):
             SCENARIOS[name](MODES[args.mode], args.workers, args.scale)
     finally:
         ray.shutdown()
+        shutil.rmtree(session_dir, ignore_errors=True)  # Ray never deletes its session logs
 
 
 if __name__ == "__main__":

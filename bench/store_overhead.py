@@ -38,14 +38,26 @@ def prepare(url: str, outcomes: int) -> tuple[repo.Lease, list[int]]:
     store = open_store(url)
     try:
         info = repo.create_campaign(
-            store, name="overhead", description="bench", task="bench.sphere", strategy="es", spec_text="",
-            spec_json={}, spec_hash="0" * 64, seed=1, versions={},
+            store,
+            name="overhead",
+            description="bench",
+            task="bench.sphere",
+            strategy="es",
+            spec_text="",
+            spec_json={},
+            spec_hash="0" * 64,
+            seed=1,
+            versions={},
         )
         lease = repo.acquire_lease(store, info.id, repo.default_owner(), ttl_s=3600)
         rng = random.Random(0)
         individuals = [
-            repo.NewIndividual(member=m, params={p: rng.uniform(-1, 1) for p in PARAMS}, origin="sampled",
-                               seeds=[m * REPEATS + r for r in range(REPEATS)])
+            repo.NewIndividual(
+                member=m,
+                params={p: rng.uniform(-1, 1) for p in PARAMS},
+                origin="sampled",
+                seeds=[m * REPEATS + r for r in range(REPEATS)],
+            )
             for m in range(outcomes // REPEATS)
         ]
         generation_id = repo.create_generation(store, lease, number=0, ask_state={}, individuals=individuals)
@@ -59,10 +71,21 @@ def run(url: str, outcomes: int, batch: int) -> float:
     lease, ids = prepare(url, outcomes)
     rng = random.Random(1)
     results = [
-        TrialOutcome(trial_id=i, status="ok", fitness=rng.random(), success=rng.random() < 0.5,
-                     metrics={"distance": rng.random(), "speed": rng.random(), "drift": rng.random(),
-                              "falls": float(rng.randrange(3)), "energy": rng.random()},
-                     sim_seconds=60.0, wall_seconds=2.0)
+        TrialOutcome(
+            trial_id=i,
+            status="ok",
+            fitness=rng.random(),
+            success=rng.random() < 0.5,
+            metrics={
+                "distance": rng.random(),
+                "speed": rng.random(),
+                "drift": rng.random(),
+                "falls": float(rng.randrange(3)),
+                "energy": rng.random(),
+            },
+            sim_seconds=60.0,
+            wall_seconds=2.0,
+        )
         for i in ids
     ]
     store = open_store(url)
@@ -105,7 +128,9 @@ def pg_store() -> Iterator[str | None]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--outcomes", type=int, default=100_000)
     parser.add_argument("--batch", type=int, default=FLUSH_OUTCOMES, help="outcomes per write (the loop's)")
     parser.add_argument("--no-pg", action="store_true", help="SQLite only")

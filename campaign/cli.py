@@ -267,12 +267,24 @@ def _toml_float(value: float) -> str:
 
 
 @app.command()
-def status(name: Annotated[str | None, typer.Argument()] = None, store: StoreOption = None) -> None:
+def status(
+    name: Annotated[str | None, typer.Argument()] = None,
+    store: StoreOption = None,
+    watch: Annotated[
+        bool, typer.Option("--watch", help="refresh until the campaign finishes (Ctrl-C stops)")
+    ] = False,
+    interval: Annotated[float, typer.Option(help="seconds between refreshes with --watch", min=0.05)] = 2.0,
+) -> None:
     """Where a campaign stands: generation, trials done / total, best so far, elapsed, ETA."""
     from campaign.display import status_lines
 
     try:
         st = open_store(store, create=False)
+        if watch:
+            from campaign.watch import watch as watch_status
+
+            watch_status(st, [name] if name else None, out, interval)
+            return
         infos = [repo.require_campaign(st, name)] if name else repo.list_campaigns(st)
         if not infos:
             out.print("the store holds no campaign")
@@ -338,6 +350,113 @@ def db_current(store: StoreOption = None) -> None:
     try:
         url = resolve_url(store)
         out.print(f"store {url}: revision {migrate.current(url) or 'none'}, code needs {migrate.head_revision()}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+# --- seeing the results (plots, replays, reports) ---
+
+#: Exit code of ``campaign replay`` when a replay does not reproduce its stored outcome bit for bit.
+EXIT_REPLAY_DIFFERS = 6
+
+
+@app.command()
+def plot(
+    names: Annotated[list[str], typer.Argument(help="one or more campaigns, drawn on one figure")],
+    out_file: Annotated[Path, typer.Option("--out", help="image file to write (.png)")],
+    kind: Annotated[
+        str | None, typer.Option(help="progress | heatmap | sorted [default: progress, sorted for sweeps]")
+    ] = None,
+    x: Annotated[str | None, typer.Option("--x", help="heatmap: parameter across")] = None,
+    y: Annotated[str | None, typer.Option("--y", help="heatmap: parameter up")] = None,
+    store: StoreOption = None,
+) -> None:
+    """Plot campaigns: fitness per generation, a sweep's heatmap over two parameters, or sorted fitness."""
+    from campaign.plots import plot_campaigns
+
+    try:
+        st = open_store(store, create=False)
+        out.print(str(plot_campaigns(st, names, out_file, kind, x, y)))
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def replay(
+    name: Annotated[str, typer.Argument(help="campaign name")],
+    individual: Annotated[
+        str | None, typer.Option("--individual", help="an individual's id or 'best' (all its repeats)")
+    ] = None,
+    trial: Annotated[int | None, typer.Option("--trial", help="a trial's id")] = None,
+    video: Annotated[
+        Path | None, typer.Option("--video", help="render to FILE.mp4 or FILE.gif, offscreen")
+    ] = None,
+    viewer: Annotated[bool, typer.Option("--viewer", help="show it in MuJoCo's interactive viewer")] = False,
+    fps: Annotated[float, typer.Option(help="video frames per simulated second", min=1.0)] = 25.0,
+    width: Annotated[int, typer.Option(help="video width in pixels", min=16)] = 320,
+    height: Annotated[int, typer.Option(help="video height in pixels", min=16)] = 240,
+    shadows: Annotated[bool, typer.Option("--shadows", help="draw shadows and reflections (slower)")] = False,
+    store: StoreOption = None,
+) -> None:
+    """Run stored trials again and check they reproduce the stored outcome bit for bit (exit 6 if not)."""
+    from campaign import replay as rp
+
+    try:
+        if video is not None and viewer:
+            raise UsageError("--video and --viewer: choose one")
+        st = open_store(store, create=False)
+        info = repo.require_campaign(st, name)
+        trials = rp.trials_of(st, info, trial_id=trial, individual=individual)
+        spec = rp.campaign_spec(info)
+        shown = rp.showcase(trials) if video is not None or viewer else None
+        exact = True
+        for t in trials:
+            if t is shown and video is not None:
+                result, clip = rp.record(spec, t, video, fps, width, height, shadows)
+                out.print(f"video: {clip.path} ({clip.frames} frames at {fps:g} fps, {clip.backend}, "
+                          f"{clip.render_s:.1f} s)")
+            elif t is shown:
+                result = rp.view(spec, t)
+            else:
+                result = rp.replay(spec, t)
+            exact = _print_replay(info.name, result) and exact
+    except CampaignError as exc:
+        raise _fail(exc) from None
+    if not exact:
+        raise typer.Exit(EXIT_REPLAY_DIFFERS)
+
+
+def _print_replay(campaign_name: str, result) -> bool:  # type: ignore[no-untyped-def]
+    t, o = result.trial, result.outcome
+    out.print(f"trial {t.id} of {campaign_name} ({t.where}): replayed in {result.wall_s:.2f} s, "
+              f"{o.sim_seconds:.2f} s simulated")
+    if result.exact:
+        metrics = len(t.metrics or {})
+        out.print(f"  reproduces the stored outcome bit for bit: status {t.status}, fitness {t.fitness!r}, "
+                  f"{metrics} metrics, sim_seconds")
+        return True
+    out.print("  DIFFERS from the stored outcome:")
+    for difference in result.differences:
+        out.print(f"    {difference.describe()}", markup=False)
+    if t.status == "timeout":
+        out.print("  (the stored trial timed out: a wall-clock limit is not part of what a trial computes)")
+    return False
+
+
+@app.command()
+def report(
+    name: Annotated[str, typer.Argument(help="campaign name")],
+    out_dir: Annotated[Path, typer.Option("--out", help="directory for index.html")],
+    no_video: Annotated[bool, typer.Option("--no-video", help="leave the replay GIF out")] = False,
+    store: StoreOption = None,
+) -> None:
+    """One self-contained HTML page: settings, lineage, generations, plots, best parameters, replay GIF."""
+    from campaign.report import write_report
+
+    try:
+        st = open_store(store, create=False)
+        written = write_report(st, name, out_dir, video=not no_video)
+        out.print(f"{written.path} ({written.seconds:.1f} s; {written.video})")
     except CampaignError as exc:
         raise _fail(exc) from None
 

@@ -28,7 +28,11 @@ FORMATS = ("csv", "parquet")
 #: Column kinds named in the manifest (Boolean before Integer: neither is a subclass of the other, but the
 #: order reads as "most specific first").
 KINDS: tuple[tuple[type[TypeEngine[Any]], str], ...] = (
-    (Boolean, "boolean"), (Integer, "integer"), (Float, "float"), (DateTime, "timestamp"), (String, "string"),
+    (Boolean, "boolean"),
+    (Integer, "integer"),
+    (Float, "float"),
+    (DateTime, "timestamp"),
+    (String, "string"),
 )
 EXPORT_FORMAT = "gait-campaign export"
 EXPORT_VERSION = 1

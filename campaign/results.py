@@ -29,9 +29,11 @@ from sqlalchemy import (
     DateTime,
     Float,
     Integer,
+    Select,
     String,
     Text,
     cast,
+    func,
     select,
     text,
     type_coerce,
@@ -57,36 +59,74 @@ Attribute = InstrumentedAttribute[Any]
 # ``generation``, and ``member`` on trials) looked up from their ids.
 TABLE_COLUMNS: dict[str, dict[str, Attribute]] = {
     "campaigns": {
-        "campaign": Campaign.name, "campaign_id": Campaign.id, "description": Campaign.description,
-        "parent_id": Campaign.parent_id, "seeded_from_individual_id": Campaign.seeded_from_individual_id,
-        "task": Campaign.task, "strategy": Campaign.strategy, "seed": Campaign.seed, "status": Campaign.status,
-        "stop_reason": Campaign.stop_reason, "best_fitness": Campaign.best_fitness,
-        "best_individual_id": Campaign.best_individual_id, "owner": Campaign.owner, "epoch": Campaign.epoch,
-        "lease_expires_at": Campaign.lease_expires_at, "created_at": Campaign.created_at,
-        "updated_at": Campaign.updated_at, "finished_at": Campaign.finished_at,
-        "spec_hash": Campaign.spec_hash, "spec_text": Campaign.spec_text,
+        "campaign": Campaign.name,
+        "campaign_id": Campaign.id,
+        "description": Campaign.description,
+        "parent_id": Campaign.parent_id,
+        "seeded_from_individual_id": Campaign.seeded_from_individual_id,
+        "task": Campaign.task,
+        "strategy": Campaign.strategy,
+        "seed": Campaign.seed,
+        "status": Campaign.status,
+        "stop_reason": Campaign.stop_reason,
+        "best_fitness": Campaign.best_fitness,
+        "best_individual_id": Campaign.best_individual_id,
+        "owner": Campaign.owner,
+        "epoch": Campaign.epoch,
+        "lease_expires_at": Campaign.lease_expires_at,
+        "created_at": Campaign.created_at,
+        "updated_at": Campaign.updated_at,
+        "finished_at": Campaign.finished_at,
+        "spec_hash": Campaign.spec_hash,
+        "spec_text": Campaign.spec_text,
     },
     "generations": {
-        "generation": Generation.number, "status": Generation.status, "population": Generation.population,
-        "trials_total": Generation.trials_total, "trials_done": Generation.trials_done,
-        "successes": Generation.successes, "failures": Generation.failures,
-        "best_fitness": Generation.best_fitness, "mean_fitness": Generation.mean_fitness,
-        "best_individual_id": Generation.best_individual_id, "created_at": Generation.created_at,
-        "closed_at": Generation.closed_at, "generation_id": Generation.id, "campaign_id": Generation.campaign_id,
+        "generation": Generation.number,
+        "status": Generation.status,
+        "population": Generation.population,
+        "trials_total": Generation.trials_total,
+        "trials_done": Generation.trials_done,
+        "successes": Generation.successes,
+        "failures": Generation.failures,
+        "best_fitness": Generation.best_fitness,
+        "mean_fitness": Generation.mean_fitness,
+        "best_individual_id": Generation.best_individual_id,
+        "created_at": Generation.created_at,
+        "closed_at": Generation.closed_at,
+        "generation_id": Generation.id,
+        "campaign_id": Generation.campaign_id,
     },
     "individuals": {
-        "member": Individual.member, "origin": Individual.origin, "status": Individual.status,
-        "fitness": Individual.fitness, "successes": Individual.successes, "repeats": Individual.repeats,
-        "individual_id": Individual.id, "generation_id": Individual.generation_id,
+        "member": Individual.member,
+        "origin": Individual.origin,
+        "status": Individual.status,
+        "fitness": Individual.fitness,
+        "successes": Individual.successes,
+        "repeats": Individual.repeats,
+        "individual_id": Individual.id,
+        "generation_id": Individual.generation_id,
         "campaign_id": Individual.campaign_id,
     },
     "trials": {
-        "repeat": Trial.repeat, "seed": Trial.seed, "status": Trial.status, "attempt": Trial.attempt,
-        "fitness": Trial.fitness, "score": Trial.score, "success": Trial.success, "falls": Trial.falls,
-        "error": Trial.error, "sim_seconds": Trial.sim_seconds, "wall_seconds": Trial.wall_seconds,
-        "started_at": Trial.started_at, "finished_at": Trial.finished_at, "lease_owner": Trial.lease_owner,
-        "lease_expires_at": Trial.lease_expires_at, "trial_id": Trial.id, "individual_id": Trial.individual_id,
-        "generation_id": Trial.generation_id, "campaign_id": Trial.campaign_id,
+        "repeat": Trial.repeat,
+        "seed": Trial.seed,
+        "status": Trial.status,
+        "attempt": Trial.attempt,
+        "fitness": Trial.fitness,
+        "score": Trial.score,
+        "success": Trial.success,
+        "falls": Trial.falls,
+        "error": Trial.error,
+        "sim_seconds": Trial.sim_seconds,
+        "wall_seconds": Trial.wall_seconds,
+        "started_at": Trial.started_at,
+        "finished_at": Trial.finished_at,
+        "lease_owner": Trial.lease_owner,
+        "lease_expires_at": Trial.lease_expires_at,
+        "trial_id": Trial.id,
+        "individual_id": Trial.individual_id,
+        "generation_id": Trial.generation_id,
+        "campaign_id": Trial.campaign_id,
     },
 }
 
@@ -96,14 +136,6 @@ JSON_COLUMNS: dict[str, dict[str, tuple[Attribute, str]]] = {
     "generations": {"ask_state": (Generation.ask_state, ""), "state": (Generation.state, "")},
     "individuals": {"params": (Individual.params, "param.")},
     "trials": {"metrics": (Trial.metrics, "metric.")},
-}
-
-#: Columns a frame adds to the table's own, looked up from its ids (export lists them as derived).
-LOOKED_UP = {
-    "campaigns": ["parent"],
-    "generations": ["campaign"],
-    "individuals": ["campaign", "generation"],
-    "trials": ["campaign", "generation", "member", "param.*"],
 }
 
 
@@ -175,7 +207,7 @@ class Results:
 
 
 class _Reader:
-    """Builds one frame inside one read transaction, so its lookups and rows agree."""
+    """Builds frames inside one read transaction, so that their lookups and rows agree."""
 
     def __init__(self, session: Session, json_text: bool) -> None:
         # Core, not ORM, execution: these are plain column selects and the ORM's row handling costs more
@@ -194,10 +226,12 @@ class _Reader:
             return _dataframe(columns, first=["campaign", "parent"])
         numbers = self._generation_numbers(campaign_id, generation)
         model = {"generations": Generation, "individuals": Individual, "trials": Trial}[table]
-        where = _scope(model, campaign_id, list(numbers) if generation is not None else None)
+        where = self._scope(model, campaign_id, list(numbers) if generation is not None else None)
         columns = self._fetch(TABLE_COLUMNS[table], JSON_COLUMNS[table], where, self.json_text)
         if table == "trials":
-            columns.update(self._individual_columns(columns["individual_id"], campaign_id, generation, numbers))
+            columns.update(
+                self._individual_columns(columns["individual_id"], campaign_id, generation, numbers)
+            )
         if table != "generations":
             columns["generation"] = _lookup(numbers, columns["generation_id"])
         columns["campaign"] = _lookup(self.names, columns["campaign_id"])
@@ -222,10 +256,14 @@ class _Reader:
         return dict(self.connection.execute(query).all())
 
     def _individual_columns(
-        self, individual_ids: np.ndarray, campaign_id: int | None, generation: int | None, numbers: Mapping[int, int]
+        self,
+        individual_ids: np.ndarray,
+        campaign_id: int | None,
+        generation: int | None,
+        numbers: Mapping[int, int],
     ) -> Columns:
         """``member`` and ``param.*`` for each trial: read once per individual, spread over its repeats."""
-        where = _scope(Individual, campaign_id, list(numbers) if generation is not None else None)
+        where = self._scope(Individual, campaign_id, list(numbers) if generation is not None else None)
         found = self._fetch(
             {"individual_id": Individual.id, "member": Individual.member},
             {"params": (Individual.params, "param.")},
@@ -249,7 +287,7 @@ class _Reader:
         selected += [cast(column, Text).label(key) for key, (column, _) in json_columns.items()]
         # Rows in id order: the order they were created in, (generation, member, repeat) for trials.
         order = next(iter(plain.values())).class_.id
-        rows = self.connection.execute(select(*selected).where(*where).order_by(order)).all()
+        rows = self._rows(select(*selected).where(*where).order_by(order))
         values = list(zip(*rows, strict=True)) if rows else [()] * len(selected)
         columns: Columns = {
             key: _converter(column)(values[offset]) for offset, (key, column) in enumerate(plain.items())
@@ -262,18 +300,55 @@ class _Reader:
                 columns.update({f"{prefix}{c}": expanded[c].to_numpy() for c in expanded.columns})
         return columns
 
+    def _rows(self, query: Select[Any]) -> list[tuple[Any, ...]]:
+        """Run ``query`` on the driver's own cursor, in the session's transaction.
+
+        The SQL is SQLAlchemy's, compiled for this dialect; only the rows skip SQLAlchemy, whose Row objects
+        cost as much again as the database itself on a million rows. The columns selected need no result
+        processing (timestamps and JSON are read as text, see ``_readable``).
+        """
+        compiled = query.compile(dialect=self.connection.dialect, compile_kwargs={"render_postcompile": True})
+        params: Any = compiled.params
+        if compiled.positiontup is not None:  # SQLite's qmark style
+            params = tuple(params[name] for name in compiled.positiontup)
+        driver = self.connection.connection.driver_connection
+        assert driver is not None
+        cursor = driver.cursor()
+        try:
+            cursor.execute(str(compiled), params)
+            return cursor.fetchall()
+        except self.connection.dialect.loaded_dbapi.Error as exc:
+            raise StoreError(f"reading the store failed: {exc}") from exc
+        finally:
+            cursor.close()
+
+    def _scope(
+        self, model: Any, campaign_id: int | None, generation_ids: list[int] | None
+    ) -> list[ColumnElement[bool]]:
+        """The WHERE clause for rows of ``model``: by generation ids when a generation was asked for."""
+        if generation_ids is not None:
+            return [model.generation_id.in_(generation_ids)]
+        if campaign_id is None:
+            return []
+        if self.sqlite and self._is_most_of_the_store(campaign_id):
+            # Without statistics (no ANALYZE) SQLite reads a campaign through its index, a row lookup at a
+            # time, then sorts; for a campaign that is most of the store, one pass over the table in id order
+            # is a third faster. ``+ 0`` is SQLite's way of keeping an index out of a plan.
+            return [model.campaign_id + 0 == campaign_id]
+        return [model.campaign_id == campaign_id]
+
+    def _is_most_of_the_store(self, campaign_id: int) -> bool:
+        trials = select(Generation.campaign_id, func.sum(Generation.trials_total)).group_by(
+            Generation.campaign_id
+        )
+        per_campaign = {c: n or 0 for c, n in self.connection.execute(trials).all()}
+        return 2 * per_campaign.get(campaign_id, 0) >= sum(per_campaign.values())
+
     def _readable(self, column: Attribute) -> ColumnElement[Any]:
         # SQLite keeps timestamps as text: one vectorised parse beats building a datetime per value.
         if self.sqlite and isinstance(column.type, DateTime):
             return type_coerce(column, String)
         return column
-
-
-def _scope(model: Any, campaign_id: int | None, generation_ids: list[int] | None) -> list[ColumnElement[bool]]:
-    """The WHERE clause for rows of ``model``: by generation ids when a generation was asked for."""
-    if generation_ids is not None:
-        return [model.generation_id.in_(generation_ids)]
-    return [] if campaign_id is None else [model.campaign_id == campaign_id]
 
 
 def _decode_many(texts: Sequence[str | None]) -> list[Any]:
@@ -309,7 +384,9 @@ def _converter(column: Attribute) -> Callable[[Sequence[Any]], Any]:
     kind, nullable = column.type, column.expression.nullable
     if isinstance(kind, DateTime):
         return lambda values: (
-            pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601").astype(TIMESTAMP).array
+            pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601")
+            .astype(TIMESTAMP)
+            .array
         )
     if isinstance(kind, Boolean):
         return lambda values: pd.array(list(values), dtype="boolean")

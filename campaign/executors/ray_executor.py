@@ -4,14 +4,15 @@ Design, in the order a trial meets it:
 
 * **Ray itself.** Join the cluster named by ``address`` or ``RAY_ADDRESS``; reuse an instance this process
   already initialised (a test session's); otherwise start a local one sized to ``workers`` (default: the
-  machine's CPUs), without the dashboard and with Ray's logging kept out of the terminal unless ``verbose``.
-  ``close`` shuts down only what this executor started or joined.
+  machine's CPUs), without the dashboard and with Ray's logging kept out of the terminal unless ``verbose``
+  (its own log level, the workers' output, and the raylet messages its driver prints, which go to this
+  module's logger instead). ``close`` shuts down only what this executor started or joined.
 * **Actors.** One ``workers.actor.TrialWorker`` per worker, one CPU each, spread over the nodes. They live
   for the executor's lifetime, so tasks keep their loaded models between generations. An actor gets work
   only once it has answered a readiness probe, so a replacement that cannot be placed (its node was removed
   and the others are full) simply never receives any, and the rest carry on.
 * **Batches.** A call carries several trials to amortise Ray's 1.5-2 ms round trip. The size adapts: one
-  trial per call until a trial time is measured, then enough trials for about ``TARGET_CALL_S`` of work,
+  trial per call until this run has measured a trial time, then enough trials for ``TARGET_CALL_S`` of work,
   capped so the trials still to send spread over every actor's window (the last calls of a generation get
   small and the workers finish together), and at ``MAX_BATCH``. ``batch_size`` fixes it instead.
 * **Window.** At most ``DEPTH`` (2) calls per actor: while one runs the next is already queued, so the
@@ -20,15 +21,17 @@ Design, in the order a trial meets it:
 * **Worker death** (a killed process, a lost node, Ray's out-of-memory killer): the actor is replaced and
   every trial of the call it was running gets ``Retry(trial_id, attempt + 1)``, yielded before the trial
   is sent again with that attempt, up to ``max_retries`` deaths per trial, then a ``failed`` outcome. Calls
-  queued behind it had not started; they are resent unchanged. Retried trials go one per call, so a trial
-  that crashes its worker every time takes down only itself, not the trials batched with it.
+  queued behind it had not started; they are resent unchanged. Retried trials go one per call, to whichever
+  live actor is free first, so a trial that crashes its worker every time takes down only itself, not the
+  trials batched with it.
 * **Timeout.** The task stops itself at ``spec.limits["timeout_s"]`` (``run_trial``'s cooperative
   deadline) and reports ``timeout``. For a task that cannot, a call running longer than the sum of its
   trials' limits (``limits["timeout_s"]``, else ``trial_timeout_s``) plus ``timeout_slack_s`` has its actor
   killed. A call cannot say which of its trials over-ran, so a call of one trial is recorded ``timeout``
   and a longer call's trials are re-run one per call (same attempt: none of them reported), which isolates
   the culprit at the cost of re-running at most one call's worth. Timed-out and diverged trials are
-  outcomes, never retried.
+  outcomes, never retried. ``trial_timeout_s`` is only this hard bound: to have the task stop itself too
+  (and the inline executor agree), put the limit in ``spec.limits["timeout_s"]``.
 * **Cancel.** ``cancel`` stops dispatching; ``run`` yields the calls that have already returned and
   abandons the rest, killing the actors still busy with them (replacements start at once). Abandoned
   trials stay unfinished in the store and run again on resume, which is faster than draining.
@@ -168,6 +171,7 @@ class RayExecutor(Executor):
         self._abandon()  # a previous run left unfinished (its generator dropped mid-way)
         self._run_id += 1
         run_id = self._run_id
+        self._trial_s = None  # learnt afresh: another run may bring other trials
         pending: deque[TrialSpec] = deque(specs)
         isolated: deque[TrialSpec] = deque()
         deaths: dict[int, int] = {}
@@ -329,7 +333,7 @@ class RayExecutor(Executor):
             return self.batch_size
         if self._trial_s is None:
             return 1
-        by_time = int(TARGET_CALL_S / max(self._trial_s, 1e-6))
+        by_time = round(TARGET_CALL_S / max(self._trial_s, 1e-6))
         by_balance = math.ceil(pending / (ready * DEPTH))
         by_window = self.max_in_flight // (ready * DEPTH) if self.max_in_flight else MAX_BATCH
         return max(1, min(by_time, by_balance, by_window, MAX_BATCH))

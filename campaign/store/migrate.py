@@ -92,7 +92,9 @@ def migration_connection(engine: Engine) -> Iterator[Connection]:
                 if sqlite:
                     broken = connection.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
                     if broken:
-                        raise StoreError(f"a migration left {len(broken)} broken references, e.g. {broken[0]}")
+                        raise StoreError(
+                            f"a migration left {len(broken)} broken references, e.g. {broken[0]}"
+                        )
         finally:
             if sqlite:
                 _sqlite_pragmas(connection, foreign_keys="ON", legacy_alter_table="OFF")
@@ -125,8 +127,9 @@ def _refuse_unusable(url: str, tables: set[str], revisions: tuple[str, ...]) -> 
             scripts.get_revision(revision)
         except (RevisionError, CommandError):
             raise StoreError(
-                f"store {_safe(url)} has schema revision {revision}, which this code does not know (its newest "
-                f"is {head_revision()}): the code is older than the store; install a newer gait-campaign"
+                f"store {_safe(url)} has schema revision {revision}, which this code does not know "
+                f"(its newest is {head_revision()}): the code is older than the store; "
+                "install a newer gait-campaign"
             ) from None
 
 

@@ -124,7 +124,9 @@ class Trial(Base):
     __table_args__ = (
         UniqueConstraint("individual_id", "repeat"),
         Index("ix_trials_campaign_status", "campaign_id", "status"),
-        Index("ix_trials_generation_id", "generation_id"),
+        # Covers the per-generation counts (trials done, successes, failures; pending trials) without
+        # reading the rows: generation_summary on a million trials reads this index only.
+        Index("ix_trials_generation_status", "generation_id", "status", "success"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)

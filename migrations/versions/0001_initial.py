@@ -153,14 +153,20 @@ def upgrade() -> None:
             ["campaign_id"], ["campaigns.id"], name="fk_trials_campaign_id_campaigns", ondelete="CASCADE"
         ),
         sa.ForeignKeyConstraint(
-            ["generation_id"], ["generations.id"], name="fk_trials_generation_id_generations", ondelete="CASCADE"
+            ["generation_id"],
+            ["generations.id"],
+            name="fk_trials_generation_id_generations",
+            ondelete="CASCADE",
         ),
         sa.ForeignKeyConstraint(
-            ["individual_id"], ["individuals.id"], name="fk_trials_individual_id_individuals", ondelete="CASCADE"
+            ["individual_id"],
+            ["individuals.id"],
+            name="fk_trials_individual_id_individuals",
+            ondelete="CASCADE",
         ),
     )
     op.create_index("ix_trials_campaign_status", "trials", ["campaign_id", "status"])
-    op.create_index("ix_trials_generation_id", "trials", ["generation_id"])
+    op.create_index("ix_trials_generation_status", "trials", ["generation_id", "status", "success"])
     if not inline:
         for table, column in INDIVIDUAL_REFERENCES:
             op.create_foreign_key(f"fk_{table}_{column}_individuals", table, "individuals", [column], ["id"])
@@ -182,6 +188,8 @@ def downgrade() -> None:
 # Plain SQL that SQLite and PostgreSQL both read. JSON columns are handed out as text (CAST ... AS TEXT
 # works on both), so a view reads the same from sqlite3, psql and pandas.read_sql.
 
+# Joined through generations rather than on trials.campaign_id, so that a filter on campaign and generation
+# reaches the trials through their generation index instead of reading every trial of the campaign.
 TRIALS_FLAT = """
 CREATE VIEW trials_flat AS
 SELECT
@@ -209,10 +217,10 @@ SELECT
     t.campaign_id AS campaign_id,
     t.generation_id AS generation_id,
     t.individual_id AS individual_id
-FROM trials t
+FROM campaigns c
+JOIN generations g ON g.campaign_id = c.id
+JOIN trials t ON t.generation_id = g.id
 JOIN individuals i ON i.id = t.individual_id
-JOIN generations g ON g.id = t.generation_id
-JOIN campaigns c ON c.id = t.campaign_id
 """
 
 # One row per generation. best/mean are over the individuals' aggregated fitness (mean over those that have
@@ -242,32 +250,37 @@ JOIN campaigns c ON c.id = g.campaign_id
 """
 
 # The best individual of each generation: highest fitness, the lowest member number on ties (as
-# ``campaign best`` breaks them). Generations where no individual has a fitness yet have no row.
+# ``campaign best`` breaks them). A generation where no individual has a fitness yet has no row. Found per
+# generation through its index, not by ranking every individual of the store.
 BEST_INDIVIDUALS = """
 CREATE VIEW best_individuals AS
 SELECT
     c.name AS campaign,
     g.number AS generation,
-    ranked.member AS member,
-    ranked.fitness AS fitness,
-    CAST(ranked.params AS TEXT) AS params,
-    ranked.origin AS origin,
-    ranked.successes AS successes,
-    ranked.repeats AS repeats,
-    ranked.id AS individual_id,
-    ranked.generation_id AS generation_id,
-    ranked.campaign_id AS campaign_id
-FROM (
-    SELECT i.*, ROW_NUMBER() OVER (PARTITION BY i.generation_id ORDER BY i.fitness DESC, i.member) AS place
-    FROM individuals i
-    WHERE i.fitness IS NOT NULL
-) ranked
-JOIN generations g ON g.id = ranked.generation_id
-JOIN campaigns c ON c.id = ranked.campaign_id
-WHERE ranked.place = 1
+    i.member AS member,
+    i.fitness AS fitness,
+    CAST(i.params AS TEXT) AS params,
+    i.origin AS origin,
+    i.successes AS successes,
+    i.repeats AS repeats,
+    i.id AS individual_id,
+    g.id AS generation_id,
+    c.id AS campaign_id
+FROM campaigns c
+JOIN generations g ON g.campaign_id = c.id
+JOIN individuals i ON i.id = (
+    SELECT b.id FROM individuals b
+    WHERE b.generation_id = g.id AND b.fitness IS NOT NULL
+    ORDER BY b.fitness DESC, b.member
+    LIMIT 1
+)
 """
 
-VIEWS = {"trials_flat": TRIALS_FLAT, "generation_summary": GENERATION_SUMMARY, "best_individuals": BEST_INDIVIDUALS}
+VIEWS = {
+    "trials_flat": TRIALS_FLAT,
+    "generation_summary": GENERATION_SUMMARY,
+    "best_individuals": BEST_INDIVIDUALS,
+}
 
 
 def create_views() -> None:

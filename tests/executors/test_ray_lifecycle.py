@@ -21,6 +21,7 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
 
     if ray.is_initialized():
         ray.shutdown()  # the session's shared instance; the next test that needs it starts it again
+    capfd.readouterr()  # what that instance printed (earlier tests' worker deaths) is not this test's
     caplog.set_level(logging.INFO, logger="campaign.executors.ray_executor")
     specs = [helpers.sphere(i, delay_s=0.3) for i in range(4)]
     executor = RayExecutor(workers=2, batch_size=1)
@@ -30,7 +31,8 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
             items.append(item)
             if len(items) == 1:
                 assert ray.is_initialized()
-                os.kill(executor.worker_pids()[0], signal.SIGKILL)
+                killed = executor.worker_pids()[0]
+                os.kill(killed, signal.SIGKILL)
         session_dir = ray._private.worker._global_node.get_session_dir_path()
         deadline = time.monotonic() + 3
         while "ray (raylet)" not in caplog.text and time.monotonic() < deadline:
@@ -46,4 +48,4 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
     terminal = printed.out + printed.err
     assert "ray (raylet)" in caplog.text, "Ray's worker-death message should reach the log"
     for noise in ("died", "INFO", "Started a local Ray"):
-        assert noise not in terminal, f"Ray printed to the terminal: {terminal!r}"
+        assert noise not in terminal, f"Ray printed (pid {killed} killed): {terminal!r}"

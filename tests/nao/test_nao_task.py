@@ -91,3 +91,49 @@ def test_behaviour_walks_stops_switches_and_turns() -> None:
         fsm.update(None, 0.05)
     assert fsm.target == 0 and fsm.arrivals == 1
     assert fsm.state is State.TURN_TO_OTHER
+
+
+def test_the_supervisor_stands_a_fallen_robot_up_between_its_feet() -> None:
+    """Not at the torso, which lies about a body length ahead of the feet after a forward fall."""
+    import mujoco
+
+    from workers.nao.task import BeaconTrial
+    from workers.nao.walk import WalkParameters
+
+    model = BEACON_WALK.model(BEACON_WALK.resolve_world({}))
+    trial = BeaconTrial(
+        model,
+        WalkParameters.from_mapping(BASE),
+        seed=0,
+        options=BEACON_WALK.resolve_options({}),
+        world=BEACON_WALK.resolve_world({}),
+    )
+    trial.place(0.0, 0.0, 0.0)
+    d = trial.data
+    half = math.radians(45.0)  # lying on its front: pitched 90 degrees about +y, torso 0.3 m ahead
+    d.qpos[0:7] = (0.3, 0.0, 0.1, math.cos(half), 0.0, math.sin(half), 0.0)
+    mujoco.mj_kinematics(model, d)
+    feet = 0.5 * (d.site_xpos[model.site("l_sole").id] + d.site_xpos[model.site("r_sole").id])
+    x, y, _ = trial.supervisor_pose()
+    assert (x, y) == pytest.approx((feet[0], feet[1]), abs=1e-9)
+    assert x < 0.3 - 0.15
+
+
+def test_falling_forward_gains_no_ground() -> None:
+    """A uniformly drawn gait that walks backwards but falls forward once reached the beacon in 50 s (28 falls)
+    when the supervisor stood it up at its torso; stood up between its feet it gets nowhere."""
+    backwards = {
+        "frequency": 0.8359, "shift_constant": 0.2542, "shift_forward_gain": 0.7638,
+        "shift_strafe_gain": 0.2551, "load_phase": 1.5368, "short_phase": 0.6293, "short_constant": 0.2606,
+        "shift_turn_gain": 0.7887, "load_constant": 0.0188, "swing_speed": 0.5911, "swing_phase": 0.6715,
+        "n_max": 0.8866, "n_min": 0.8098,
+    }  # fmt: skip
+    outcome = run_trial(
+        TrialSpec(
+            trial_id=0, task="nao.beacon_walk", params=backwards, seed=0, options={"time_limit_s": 50.0}
+        )
+    )
+    assert outcome.status == "ok", outcome.error
+    assert outcome.metrics["falls"] >= 10
+    assert not outcome.success
+    assert outcome.metrics["progress"] < 0.3

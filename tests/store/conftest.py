@@ -33,9 +33,17 @@ class Filled:
 
 def _campaign(store: Store, name: str, parent_id: int | None = None) -> repo.CampaignInfo:
     return repo.create_campaign(
-        store, name=name, description=f"{name} test", task="bench.sphere", strategy="es",
-        spec_text=f'[campaign]\nname = "{name}"\n', spec_json={"campaign": {"name": name}},
-        spec_hash="0" * 64, seed=7, versions={"campaign": "0.1.0", "mujoco": "3.x"}, parent_id=parent_id,
+        store,
+        name=name,
+        description=f"{name} test",
+        task="bench.sphere",
+        strategy="es",
+        spec_text=f'[campaign]\nname = "{name}"\n',
+        spec_json={"campaign": {"name": name}},
+        spec_hash="0" * 64,
+        seed=7,
+        versions={"campaign": "0.1.0", "mujoco": "3.x"},
+        parent_id=parent_id,
     )
 
 
@@ -48,19 +56,38 @@ def _outcome(trial_id: int, member: int, repeat: int, generation: int) -> TrialO
     metrics = {"value": fitness, "falls": float(repeat)}
     if member == 0:
         metrics["distance"] = 1.5  # a key only some trials have
-    return TrialOutcome(trial_id, "ok", fitness=fitness, success=repeat == 0, metrics=metrics,
-                        sim_seconds=0.5, wall_seconds=0.05)
+    return TrialOutcome(
+        trial_id,
+        "ok",
+        fitness=fitness,
+        success=repeat == 0,
+        metrics=metrics,
+        sim_seconds=0.5,
+        wall_seconds=0.05,
+    )
 
 
-def _generation(filled: Filled, lease: repo.Lease, name: str, number: int, members: int, close: bool,
-                record: int | None = None) -> None:
+def _generation(
+    filled: Filled,
+    lease: repo.Lease,
+    name: str,
+    number: int,
+    members: int,
+    close: bool,
+    record: int | None = None,
+) -> None:
     individuals = [
-        repo.NewIndividual(member=m, params={"x0": m + 0.5, "x1": -float(number)}, origin="sampled",
-                           seeds=[1000 * number + 10 * m + r for r in range(2)])
+        repo.NewIndividual(
+            member=m,
+            params={"x0": m + 0.5, "x1": -float(number)},
+            origin="sampled",
+            seeds=[1000 * number + 10 * m + r for r in range(2)],
+        )
         for m in range(members)
     ]
-    generation_id = repo.create_generation(filled.store, lease, number=number, ask_state={"n": number},
-                                           individuals=individuals)
+    generation_id = repo.create_generation(
+        filled.store, lease, number=number, ask_state={"n": number}, individuals=individuals
+    )
     for ind in individuals:
         filled.params[(name, number, ind.member)] = ind.params
     pending = repo.pending_trials(filled.store, generation_id)
@@ -81,17 +108,35 @@ def _generation(filled: Filled, lease: repo.Lease, name: str, number: int, membe
     if close:
         fitness = {}
         for m in range(members):
-            scores = [o.fitness if o.status == "ok" else FAILURE_SCORE
-                      for (c, g, mm, _), o in filled.outcomes.items() if (c, g, mm) == (name, number, m)]
+            scores = [
+                o.fitness if o.status == "ok" else FAILURE_SCORE
+                for (c, g, mm, _), o in filled.outcomes.items()
+                if (c, g, mm) == (name, number, m)
+            ]
             fitness[m] = sum(scores) / len(scores)
-        successes = {m: sum(o.success for (c, g, mm, _), o in filled.outcomes.items()
-                            if (c, g, mm) == (name, number, m)) for m in range(members)}
-        repo.close_generation(filled.store, lease, generation_id, repo.GenerationResult(
-            fitness=fitness, successes=successes, state={"after": number},
-            trials_done=expected["trials_done"], failures=expected["failures"],
-        ))
-        expected.update(best_fitness=max(fitness.values()), status="closed",
-                        mean_fitness=sum(fitness.values()) / len(fitness))
+        successes = {
+            m: sum(
+                o.success for (c, g, mm, _), o in filled.outcomes.items() if (c, g, mm) == (name, number, m)
+            )
+            for m in range(members)
+        }
+        repo.close_generation(
+            filled.store,
+            lease,
+            generation_id,
+            repo.GenerationResult(
+                fitness=fitness,
+                successes=successes,
+                state={"after": number},
+                trials_done=expected["trials_done"],
+                failures=expected["failures"],
+            ),
+        )
+        expected.update(
+            best_fitness=max(fitness.values()),
+            status="closed",
+            mean_fitness=sum(fitness.values()) / len(fitness),
+        )
     filled.summary[(name, number)] = expected
 
 

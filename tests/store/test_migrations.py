@@ -54,7 +54,7 @@ def test_the_comparison_sees_a_missing_column_index_and_type_change(migrated: En
     models = _copy_of_models()
     trials = models.tables["trials"]
     trials.append_column(Column("note", String(50)))
-    trials.indexes.discard(next(i for i in trials.indexes if i.name == "ix_trials_generation_id"))
+    trials.indexes.discard(next(i for i in trials.indexes if i.name == "ix_trials_generation_status"))
     models.tables["campaigns"].c.task.type = String(300)
 
     kinds = sorted(entry[0] if isinstance(entry, tuple) else entry[0][0] for entry in _diff(migrated, models))
@@ -212,14 +212,25 @@ def test_upgrade_brings_a_store_with_rows_to_head_and_keeps_them(store_url: str,
 
 # Core rows for the upgrade test, written at the shipped head before the newer revision exists.
 
+
 def _campaign_values() -> dict:
     from datetime import UTC, datetime
 
     now = datetime.now(UTC)
     return {
-        "name": "old", "description": "", "task": "bench.sphere", "strategy": "grid", "spec_text": "",
-        "spec_json": {}, "spec_hash": "0" * 64, "seed": 1, "status": "created", "versions": {}, "epoch": 0,
-        "created_at": now, "updated_at": now,
+        "name": "old",
+        "description": "",
+        "task": "bench.sphere",
+        "strategy": "grid",
+        "spec_text": "",
+        "spec_json": {},
+        "spec_hash": "0" * 64,
+        "seed": 1,
+        "status": "created",
+        "versions": {},
+        "epoch": 0,
+        "created_at": now,
+        "updated_at": now,
     }
 
 
@@ -230,17 +241,41 @@ def _insert_children(connection, campaign_id: int) -> None:  # type: ignore[no-u
 
     generation_id = connection.execute(
         insert(Generation).returning(Generation.id),
-        {"campaign_id": campaign_id, "number": 0, "status": "open", "ask_state": {}, "population": 1,
-         "trials_total": 1, "trials_done": 0, "successes": 0, "failures": 0, "created_at": datetime.now(UTC)},
+        {
+            "campaign_id": campaign_id,
+            "number": 0,
+            "status": "open",
+            "ask_state": {},
+            "population": 1,
+            "trials_total": 1,
+            "trials_done": 0,
+            "successes": 0,
+            "failures": 0,
+            "created_at": datetime.now(UTC),
+        },
     ).scalar_one()
     individual_id = connection.execute(
         insert(Individual).returning(Individual.id),
-        {"campaign_id": campaign_id, "generation_id": generation_id, "member": 0, "params": {"x": 1.0},
-         "origin": "sampled", "status": "pending", "successes": 0, "repeats": 1},
+        {
+            "campaign_id": campaign_id,
+            "generation_id": generation_id,
+            "member": 0,
+            "params": {"x": 1.0},
+            "origin": "sampled",
+            "status": "pending",
+            "successes": 0,
+            "repeats": 1,
+        },
     ).scalar_one()
     connection.execute(
         insert(Trial),
-        {"campaign_id": campaign_id, "generation_id": generation_id, "individual_id": individual_id,
-         "repeat": 0, "seed": 5, "status": "pending", "attempt": 0},
+        {
+            "campaign_id": campaign_id,
+            "generation_id": generation_id,
+            "individual_id": individual_id,
+            "repeat": 0,
+            "seed": 5,
+            "status": "pending",
+            "attempt": 0,
+        },
     )
-

@@ -53,7 +53,9 @@ def test_generations_frame_is_the_stored_summary(filled) -> None:
         assert row.best_fitness == pytest.approx(expected["best_fitness"])
         assert row.mean_fitness == pytest.approx(expected["mean_fitness"])
         assert (row.trials_done, row.successes, row.failures) == (
-            expected["trials_done"], expected["successes"], expected["failures"]
+            expected["trials_done"],
+            expected["successes"],
+            expected["failures"],
         )
 
 
@@ -71,7 +73,11 @@ def test_trials_frame_spreads_params_and_metrics_into_columns(filled) -> None:
     keys = list(zip(frame["generation"], frame["member"], frame["repeat"], strict=True))
     assert keys == sorted(keys)
     assert {c for c in frame.columns if "." in c} == {
-        "param.x0", "param.x1", "metric.value", "metric.falls", "metric.distance"
+        "param.x0",
+        "param.x1",
+        "metric.value",
+        "metric.falls",
+        "metric.distance",
     }
     for row in frame.to_dict("records"):
         outcome = filled.outcomes[("alpha", row["generation"], row["member"], row["repeat"])]
@@ -113,7 +119,8 @@ def test_an_unknown_campaign_is_refused_naming_the_known_ones(filled) -> None:
 
 def test_sql_takes_named_parameters(filled) -> None:
     frame = Results(filled.store).sql(
-        "SELECT member, fitness FROM best_individuals WHERE campaign = :name ORDER BY generation", name="alpha"
+        "SELECT member, fitness FROM best_individuals WHERE campaign = :name ORDER BY generation",
+        name="alpha",
     )
     assert frame["member"].tolist() == [2, 1]
 
@@ -145,7 +152,9 @@ def test_generation_summary_view_has_the_defined_numbers(filled) -> None:
         expected = filled.summary[(row["campaign"], row["generation"])]
         assert row["status"] == expected["status"]
         assert (row["trials_done"], row["successes"], row["failures"]) == (
-            expected["trials_done"], expected["successes"], expected["failures"]
+            expected["trials_done"],
+            expected["successes"],
+            expected["failures"],
         )
         for column in ("best_fitness", "mean_fitness"):
             if expected[column] is None:
@@ -156,9 +165,19 @@ def test_generation_summary_view_has_the_defined_numbers(filled) -> None:
 
 def test_generation_summary_view_equals_the_stored_summary_of_closed_generations(filled) -> None:
     reader = Results(filled.store)
-    view = reader.sql("SELECT * FROM generation_summary WHERE status = 'closed' ORDER BY campaign, generation")
+    view = reader.sql(
+        "SELECT * FROM generation_summary WHERE status = 'closed' ORDER BY campaign, generation"
+    )
     stored = reader.generations().query("status == 'closed'")
-    columns = ["campaign", "generation", "best_fitness", "mean_fitness", "trials_done", "successes", "failures"]
+    columns = [
+        "campaign",
+        "generation",
+        "best_fitness",
+        "mean_fitness",
+        "trials_done",
+        "successes",
+        "failures",
+    ]
     pd.testing.assert_frame_equal(
         view[columns].reset_index(drop=True), stored[columns].reset_index(drop=True), check_dtype=False
     )
@@ -258,7 +277,10 @@ def test_export_writes_every_table_and_rebuilds_the_stored_rows(filled, tmp_path
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["campaign"] == "alpha" and manifest["schema_revision"] == "0001"
     assert {t: e["rows"] for t, e in manifest["tables"].items()} == {
-        "campaigns": 1, "generations": 2, "individuals": 6, "trials": 12
+        "campaigns": 1,
+        "generations": 2,
+        "individuals": 6,
+        "trials": 12,
     }
     assert "param.x0" in manifest["tables"]["trials"]["derived"]
     for table in TABLE_COLUMNS:

@@ -37,6 +37,8 @@ from workers.physics import check_health, warning_counts
 from workers.tasks.base import (
     DivergedError,
     Evaluation,
+    FrameClock,
+    Observer,
     Parameter,
     Task,
     TaskOptionError,
@@ -171,6 +173,32 @@ class CheetahRun(Task):
         states = _rollout(model, controls, deadline)
         return _evaluation(model, states, n_settle, opts)
 
+    def observe(
+        self,
+        params: dict[str, float],
+        *,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+        deadline: float | None,
+        observer: Observer,
+        fps: float = 25.0,
+    ) -> Evaluation:
+        """``evaluate``, then the stored states played back to ``observer`` at ``fps`` frames per second.
+
+        The rollout is open loop and runs in C, so the observer sees it afterwards, from the very states the
+        evaluation was computed from.
+        """
+        del seed
+        opts = self.resolve_options(options)
+        wld = self.resolve_world(world)
+        model = load_model(CheetahWorld(wld["spring_fore"], wld["spring_hind"], wld["foot_friction"]))
+        controls, n_settle = self._controls(model, params, opts)
+        states = _rollout(model, controls, deadline)
+        evaluation = _evaluation(model, states, n_settle, opts)
+        _play(model, states, FrameClock(observer, fps))
+        return evaluation
+
     def _controls(
         self, model: mujoco.MjModel, params: dict[str, float], opts: dict[str, Any]
     ) -> tuple[np.ndarray, int]:
@@ -260,6 +288,19 @@ def _evaluation(model: mujoco.MjModel, states: np.ndarray, n_settle: int, opts: 
         },
         sim_seconds=float(end[0]),
     )
+
+
+def _play(model: mujoco.MjModel, states: np.ndarray, clock: FrameClock) -> None:
+    """Show the initial state, then the stored states at the clock's frame times, on a data of its own."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    clock(model, data)
+    for state in states:
+        if state[0] + 1e-9 < clock.next_time:  # only the states that become frames are loaded
+            continue
+        mujoco.mj_setState(model, data, state, _STATE)
+        mujoco.mj_forward(model, data)
+        clock(model, data)
 
 
 def _initial_state(model: mujoco.MjModel) -> np.ndarray:

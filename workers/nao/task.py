@@ -3,10 +3,11 @@
 Two beacons stand 4.5 m apart (models/nao/nao.xml). A trial starts 1 m from beacon A facing beacon B and
 ends when the robot's true position enters the 1 m circle around B (a 2.5 m path) or the time limit runs out.
 The walk (Eqs. 1-19, ``walk.py``) runs at the motion rate, the behaviour (``behaviour.py``) at the cognition
-rate. In the simulation world a supervisor puts a fallen robot back upright where it fell and the clock runs
-on, as in the paper; ``getup_time_s`` adds the real robot's get-up time to every fall instead. With
-``end_on_arrival = false`` the rollout goes on to the time limit (the behaviour stops, turns and walks back),
-scored on the first arrival all the same: the benchmark uses it for a full 60 s trial.
+rate. In the simulation world a supervisor puts a fallen robot back upright where it fell (between its feet,
+so that falling forward gains no ground) and the clock runs on, as in the paper; ``getup_time_s`` adds the
+real robot's get-up time to every fall instead. With ``end_on_arrival = false`` the rollout goes on to the
+time limit (the behaviour stops, turns and walks back), scored on the first arrival all the same: the
+benchmark uses it for a full 60 s trial.
 
 Fitness (Eq. 20, v_max = 0.20 m/s): ``progress x v / v_max (+1 if the circle was reached in time)``, with
 progress = (3.5 m - final distance to B) / 2.5 m clipped to [0, 1] and v = progress x 2.5 m / elapsed time.
@@ -25,7 +26,15 @@ from models import model_path
 from workers.nao.behaviour import BeaconBehaviour, BeaconPerception, BehaviourSettings, CommandRamp, State
 from workers.nao.walk import ACTUATOR_NAMES, WalkEngine, WalkParameters, halt_pose
 from workers.physics import check_health, warning_counts
-from workers.tasks.base import Evaluation, Parameter, Task, TaskOptionError, TrialTimeoutError
+from workers.tasks.base import (
+    Evaluation,
+    FrameClock,
+    Observer,
+    Parameter,
+    Task,
+    TaskOptionError,
+    TrialTimeoutError,
+)
 
 V_MAX = 0.20
 BEACONS = ((-2.25, 0.0), (2.25, 0.0))
@@ -129,6 +138,23 @@ class BeaconWalkTask(Task):
         trial = BeaconTrial(self.model(world), WalkParameters.from_mapping(params), seed, options, world)
         return trial.run(deadline)
 
+    def observe(
+        self,
+        params: dict[str, float],
+        *,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+        deadline: float | None,
+        observer: Observer,
+        fps: float = 25.0,
+    ) -> Evaluation:
+        """``evaluate``, showing ``observer`` the physics at ``fps`` frames per simulated second."""
+        options = self.resolve_options(options)
+        world = self.resolve_world(world)
+        trial = BeaconTrial(self.model(world), WalkParameters.from_mapping(params), seed, options, world)
+        return trial.run(deadline, FrameClock(observer, fps))
+
 
 class BeaconTrial:
     """One rollout: the physics, the walk engine, the behaviour and the supervisor."""
@@ -167,6 +193,7 @@ class BeaconTrial:
         self._qadr = [model.jnt_qposadr[model.actuator_trnid[i, 0]] for i in range(model.nu)]
         self._r_hyp = model.jnt_qposadr[model.joint("RHipYawPitch").id]
         self._sole = model.site("l_sole").id
+        self._r_sole = model.site("r_sole").id
         self._torso = model.body("torso").id
         self.falls = 0
 
@@ -185,17 +212,34 @@ class BeaconTrial:
         d.qpos[2] = 0.5 - d.site_xpos[self._sole, 2] + 0.001
         mujoco.mj_forward(self.model, d)
 
+    def supervisor_pose(self) -> tuple[float, float, float]:
+        """Where the supervisor stands a fallen robot back up: between its feet, with the torso's heading.
+
+        The feet, not the torso: a robot lying on the floor has its torso about one body length (~0.25 m)
+        from where it stood, so putting it up at the torso would let a gait that falls forward "walk" by
+        falling (a uniformly drawn gait that walks backwards reached the 1 m circle that way, 28 falls in
+        50 s). Standing it up where its feet are, a fall neither gains nor loses ground.
+        """
+        mujoco.mj_kinematics(self.model, self.data)
+        left = self.data.site_xpos[self._sole]
+        right = self.data.site_xpos[self._r_sole]
+        _, _, yaw = self.pose()
+        return 0.5 * float(left[0] + right[0]), 0.5 * float(left[1] + right[1]), yaw
+
     def pose(self) -> tuple[float, float, float]:
         q = self.data.qpos
         yaw = math.atan2(2.0 * (q[3] * q[6] + q[4] * q[5]), 1.0 - 2.0 * (q[5] * q[5] + q[6] * q[6]))
         return float(q[0]), float(q[1]), yaw
 
-    def run(self, deadline: float | None) -> Evaluation:
+    def run(self, deadline: float | None, observer: Observer | None = None) -> Evaluation:
+        """The rollout; ``observer`` (replays) is shown the physics after every motion step and never acts."""
         m, d = self.model, self.data
         self.place(BEACONS[0][0] + 1.0, BEACONS[0][1], self.start_yaw)
         before = warning_counts(d)
         for _ in range(round(SETTLE_S / MOTION_DT)):
             mujoco.mj_step(m, d, self.substeps)
+            if observer is not None:
+                observer(m, d)
         check_health(d, before)
 
         time_limit = float(self.options["time_limit_s"])
@@ -231,6 +275,8 @@ class BeaconTrial:
                 v_fwd, v_strafe, v_turn = ramp_step(goal)
                 ctrl[:] = engine_step(v_fwd, v_strafe, v_turn)
                 mujoco.mj_step(m, d, substeps)
+                if observer is not None:
+                    observer(m, d)
                 tick_time += MOTION_DT
                 if not success:
                     distance = math.hypot(qpos[0] - goal_x, qpos[1] - goal_y)
@@ -251,7 +297,7 @@ class BeaconTrial:
                 check_health(d, before)
             if fell:
                 self.falls += 1
-                x, y, yaw = self.pose()
+                x, y, yaw = self.supervisor_pose()
                 self.place(x, y, yaw)
                 self.engine.reset()
                 self.ramp.reset()

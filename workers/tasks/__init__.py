@@ -16,6 +16,8 @@ from workers.contract import TrialOutcome, TrialSpec
 from workers.tasks.base import (
     DivergedError,
     Evaluation,
+    NotObservableError,
+    Observer,
     Parameter,
     Task,
     TaskOptionError,
@@ -25,6 +27,8 @@ from workers.tasks.base import (
 __all__ = [
     "DivergedError",
     "Evaluation",
+    "NotObservableError",
+    "Observer",
     "Parameter",
     "Task",
     "TaskOptionError",
@@ -71,8 +75,11 @@ def get_task(name: str) -> Task:
     return task
 
 
-def run_trial(spec: TrialSpec) -> TrialOutcome:
+def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25.0) -> TrialOutcome:
     """Run one trial and never raise: every failure becomes an outcome with a status and a reason.
+
+    ``observer`` (replays: videos, the viewer) is shown the rollout through ``Task.observe`` at ``fps``
+    frames per simulated second; the outcome is the same with or without it.
 
     A non-finite fitness is reported as ``diverged``: MuJoCo resets a diverged state silently, so a task's
     own checks and this one make sure such a trial can never carry a finite-looking score.
@@ -82,9 +89,15 @@ def run_trial(spec: TrialSpec) -> TrialOutcome:
     deadline = time.monotonic() + timeout if timeout else None
     try:
         task = get_task(spec.task)
-        result = task.evaluate(
-            spec.params, seed=spec.seed, options=spec.options, world=spec.world, deadline=deadline
-        )
+        if observer is None:
+            result = task.evaluate(
+                spec.params, seed=spec.seed, options=spec.options, world=spec.world, deadline=deadline
+            )
+        else:
+            result = task.observe(
+                spec.params, seed=spec.seed, options=spec.options, world=spec.world, deadline=deadline,
+                observer=observer, fps=fps,
+            )
     except DivergedError as exc:
         return _failed(spec, "diverged", str(exc), start)
     except TrialTimeoutError as exc:

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+#: Shown a rollout frame by frame: called with the task's (MjModel, MjData); it must change neither.
+Observer = Callable[[Any, Any], None]
 
 
 class DivergedError(RuntimeError):
@@ -13,6 +17,10 @@ class DivergedError(RuntimeError):
 
 class TrialTimeoutError(RuntimeError):
     """The trial ran past its wall-clock limit: the trial is ``timeout``."""
+
+
+class NotObservableError(RuntimeError):
+    """The task has no simulated rollout to show (an analytic function)."""
 
 
 class TaskOptionError(ValueError):
@@ -71,6 +79,29 @@ class Task(abc.ABC):
     ) -> Evaluation:
         """Run one rollout. Raise DivergedError / TrialTimeoutError; ``deadline`` is time.monotonic()."""
 
+    def observe(
+        self,
+        params: dict[str, float],
+        *,
+        seed: int,
+        options: dict[str, Any],
+        world: dict[str, Any],
+        deadline: float | None,
+        observer: Observer,
+        fps: float = 25.0,
+    ) -> Evaluation:
+        """``evaluate``, showing the rollout to ``observer`` about ``fps`` times per simulated second.
+
+        For replay videos and the viewer. The result must equal ``evaluate``'s bit for bit: an observer only
+        looks. Tasks without a physical rollout keep this default, which raises NotObservableError.
+        """
+        raise NotObservableError(f"task {self.name} has no simulated rollout to show")
+
+    @property
+    def observable(self) -> bool:
+        """Whether ``observe`` is implemented (a physics task) rather than the raising default."""
+        return type(self).observe is not Task.observe
+
     def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
         """Defaults filled in, unknown keys and wrong types rejected (TaskOptionError names the key)."""
         return _resolve(self.option_defaults, options, prefix="")
@@ -101,3 +132,24 @@ def _resolve(defaults: dict[str, Any], given: dict[str, Any], prefix: str) -> di
             raise TaskOptionError(prefix + key, f"expected a string, got {value!r}")
         resolved[key] = value
     return resolved
+
+
+class FrameClock:
+    """Forwards ``(model, data)`` to an observer at most ``fps`` times per simulated second of ``data.time``.
+
+    Tasks call it as often as convenient (every control step); the first call always passes.
+    """
+
+    def __init__(self, observer: Observer, fps: float) -> None:
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps!r}")
+        self.observer = observer
+        self.period = 1.0 / fps
+        self.next_time = -1.0
+
+    def __call__(self, model: Any, data: Any) -> None:
+        if data.time + 1e-9 >= self.next_time:
+            self.next_time = (self.next_time if self.next_time >= 0 else data.time) + self.period
+            if self.next_time <= data.time:  # a jump (fall reset, a skipped stretch): resynchronise
+                self.next_time = data.time + self.period
+            self.observer(model, data)

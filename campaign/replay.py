@@ -1,0 +1,335 @@
+"""Run a stored trial again and check that it reproduces its stored outcome bit for bit.
+
+A trial is a pure function of its spec (DESIGN.md), so the store holds all it takes to rebuild it: task,
+parameters and seed from the trial's rows, options, world and limits from the campaign file text kept with
+the campaign (parsed again by ``campaign.spec.loads``). The replay runs through ``workers.tasks.run_trial``,
+the very function a worker runs, and every recorded field (status, fitness, success, each metric, simulated
+seconds, the error of a failed trial) is compared bit for bit: floats by their IEEE bytes, NaN equal to NaN.
+
+A replay can also be shown: ``--video`` draws it offscreen (``workers.render``), ``--viewer`` opens MuJoCo's
+interactive viewer. Both use ``Task.observe``; its outcome is compared just the same. Wall-clock time is the
+one input that is not in the spec: a shown replay runs without the per-trial timeout, and a stored
+``timeout`` outcome cannot be expected to repeat.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+
+from campaign import spec as spec_module
+from campaign.errors import UsageError
+from campaign.store import repository as repo
+from campaign.store.engine import Store
+from campaign.store.models import FINAL_TRIAL_STATUSES, Generation, Individual, Trial
+from workers.contract import TrialOutcome, TrialSpec
+from workers.tasks import Observer, get_task, run_trial
+
+
+@dataclass(frozen=True)
+class StoredTrial:
+    """One trial as the store holds it: where it sits, what it ran with and what it recorded."""
+
+    id: int
+    individual_id: int
+    generation: int
+    member: int
+    repeat: int
+    seed: int
+    params: dict[str, float]
+    status: str
+    fitness: float | None
+    score: float | None
+    success: bool | None
+    metrics: dict[str, Any] | None
+    sim_seconds: float | None
+    error: str | None
+
+    @property
+    def where(self) -> str:
+        return f"generation {self.generation}, member {self.member}, repeat {self.repeat}, seed {self.seed}"
+
+
+@dataclass(frozen=True)
+class Difference:
+    """One recorded field whose replayed value is not the stored one."""
+
+    field: str
+    stored: Any
+    replayed: Any
+
+    def describe(self) -> str:
+        text = f"{self.field}: stored {self.stored!r}, replayed {self.replayed!r}"
+        if _is_float(self.stored) and _is_float(self.replayed):
+            text += f" (replayed - stored = {float(self.replayed) - float(self.stored):.3g})"
+        return text
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    trial: StoredTrial
+    outcome: TrialOutcome
+    differences: list[Difference] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @property
+    def exact(self) -> bool:
+        return not self.differences
+
+
+# --- finding the stored trials ---------------------------------------------------------------------------
+
+
+def trials_of(
+    store: Store, info: repo.CampaignInfo, *, trial_id: int | None = None, individual: str | int | None = None
+) -> list[StoredTrial]:
+    """The trial ``trial_id``, or every trial of ``individual`` (an id or ``"best"``), in repeat order.
+
+    Only finished trials are returned: a pending or claimed trial has no outcome to reproduce.
+    """
+    if (trial_id is None) == (individual is None):
+        raise UsageError("give one of --trial ID or --individual ID|best")
+    if individual is not None:
+        individual_id = _individual_id(store, info, individual)
+        where = [Trial.individual_id == individual_id]
+    else:
+        where = [Trial.id == trial_id]
+    query = (
+        select(Trial, Individual.member, Individual.params, Generation.number)
+        .join(Individual, Individual.id == Trial.individual_id)
+        .join(Generation, Generation.id == Trial.generation_id)
+        .where(Trial.campaign_id == info.id, *where)
+        .order_by(Trial.repeat)
+    )
+    with store.read() as session:
+        rows = session.execute(query).all()
+    if not rows:
+        what = f"trial {trial_id}" if trial_id is not None else f"individual {individual}"
+        raise UsageError(f"campaign {info.name!r} has no {what}")
+    trials = [_stored(t, member, params, number) for t, member, params, number in rows]
+    unfinished = [t for t in trials if t.status not in FINAL_TRIAL_STATUSES]
+    if unfinished:
+        ids = ", ".join(str(t.id) for t in unfinished)
+        raise UsageError(
+            f"trial(s) {ids} of campaign {info.name!r} have no outcome yet ({unfinished[0].status})"
+        )
+    return trials
+
+
+def _individual_id(store: Store, info: repo.CampaignInfo, individual: str | int) -> int:
+    if str(individual) == "best":
+        best = repo.best_individual(store, info.id)
+        if best is None:
+            raise UsageError(f"campaign {info.name!r} has no finished generation, so no best individual yet")
+        return best.id
+    try:
+        return int(individual)
+    except ValueError:
+        raise UsageError(f"--individual: expected an individual id or 'best', got {individual!r}") from None
+
+
+def _stored(t: Trial, member: int, params: dict[str, float], number: int) -> StoredTrial:
+    return StoredTrial(
+        id=t.id,
+        individual_id=t.individual_id,
+        generation=number,
+        member=member,
+        repeat=t.repeat,
+        seed=t.seed,
+        params=params,
+        status=t.status,
+        fitness=t.fitness,
+        score=t.score,
+        success=t.success,
+        metrics=t.metrics,
+        sim_seconds=t.sim_seconds,
+        error=t.error,
+    )
+
+
+def showcase(trials: list[StoredTrial]) -> StoredTrial:
+    """The trial to show of an individual's repeats: the best score, the first repeat on ties."""
+    return max(trials, key=lambda t: (t.score if t.score is not None else -math.inf, -t.repeat))
+
+
+# --- running and comparing -------------------------------------------------------------------------------
+
+
+def campaign_spec(info: repo.CampaignInfo) -> spec_module.CampaignSpec:
+    return spec_module.loads(info.spec_text, source=f"<stored spec of {info.name}>")
+
+
+def trial_spec(spec: spec_module.CampaignSpec, trial: StoredTrial, *, timeout: bool = True) -> TrialSpec:
+    """The spec the campaign loop sent for this trial (``timeout=False`` leaves the wall-clock limit out)."""
+    limits = {"timeout_s": spec.execution.timeout_s} if timeout and spec.execution.timeout_s else {}
+    return TrialSpec(
+        trial_id=trial.id,
+        task=spec.task,
+        params=dict(trial.params),
+        seed=trial.seed,
+        options=spec.options,
+        world=spec.world,
+        limits=limits,
+    )
+
+
+def replay(
+    spec: spec_module.CampaignSpec, trial: StoredTrial, observer: Observer | None = None, fps: float = 25.0
+) -> ReplayResult:
+    """Run the trial again (shown to ``observer`` if given) and compare the outcome with the stored one."""
+    if observer is not None and not get_task(spec.task).observable:
+        raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout to show")
+    start = time.perf_counter()
+    outcome = run_trial(trial_spec(spec, trial, timeout=observer is None), observer=observer, fps=fps)
+    return ReplayResult(trial, outcome, compare(trial, outcome), time.perf_counter() - start)
+
+
+def compare(stored: StoredTrial, outcome: TrialOutcome) -> list[Difference]:
+    """Every recorded field that differs, as the store would have recorded ``outcome`` (outcome_row)."""
+    ok = outcome.status == "ok"
+    pairs: list[tuple[str, Any, Any]] = [
+        ("status", stored.status, outcome.status),
+        ("fitness", stored.fitness, outcome.fitness if ok else None),
+        ("success", bool(stored.success), bool(outcome.success) if ok else False),
+        ("sim_seconds", stored.sim_seconds, outcome.sim_seconds),
+    ]
+    if stored.status != "timeout":  # a timeout's message names the wall-clock moment it fired
+        pairs.append(("error", stored.error, outcome.error))
+    differences = [Difference(name, a, b) for name, a, b in pairs if not same(a, b)]
+    stored_metrics, replayed_metrics = stored.metrics or {}, outcome.metrics
+    for key in sorted(set(stored_metrics) | set(replayed_metrics)):
+        a, b = stored_metrics.get(key, _MISSING), replayed_metrics.get(key, _MISSING)
+        if not same(a, b):
+            differences.append(Difference(f"metrics.{key}", a, b))
+    return differences
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "(missing)"
+
+
+_MISSING = _Missing()
+
+
+def same(a: Any, b: Any) -> bool:
+    """Equal bit for bit: floats by their IEEE 754 bytes (so -0.0 differs from 0.0), NaN equal to NaN."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, float) or isinstance(b, float):
+        if not (_is_float(a) and _is_float(b)):
+            return False
+        x, y = float(a), float(b)
+        return (math.isnan(x) and math.isnan(y)) or struct.pack("<d", x) == struct.pack("<d", y)
+    return a == b
+
+
+def _is_float(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+# --- showing it --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Video:
+    path: Path
+    frames: int
+    backend: str | None
+    render_s: float
+
+
+def record(
+    spec: spec_module.CampaignSpec,
+    trial: StoredTrial,
+    path: str | Path,
+    fps: float = 25.0,
+    width: int = 320,
+    height: int = 240,
+    shadows: bool = False,
+) -> tuple[ReplayResult, Video]:
+    """Replay the trial, drawing it offscreen, and write the frames to ``path`` (.gif or .mp4)."""
+    from workers.render import FrameRecorder, RenderError, check_video_path, write_video
+
+    try:
+        check_video_path(path)
+        if not get_task(spec.task).observable:
+            raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout, so no video")
+        with FrameRecorder(width, height, shadows=shadows) as recorder:
+            result = replay(spec, trial, observer=recorder, fps=fps)
+            recorder.check()
+            backend = recorder.backend
+        start = time.perf_counter()
+        written = write_video(recorder.frames, path, fps)
+    except RenderError as exc:
+        raise UsageError(str(exc)) from None
+    render_s = result.wall_s + time.perf_counter() - start
+    return result, Video(written, len(recorder.frames), backend, render_s)
+
+
+def view(spec: spec_module.CampaignSpec, trial: StoredTrial) -> ReplayResult:
+    """Replay the trial in MuJoCo's interactive viewer, in real time; returns when its window is closed."""
+    if not get_task(spec.task).observable:
+        raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout to show")
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise UsageError(
+            "--viewer needs a display and none is set (DISPLAY / WAYLAND_DISPLAY); "
+            "on a headless machine use --video FILE.mp4 instead"
+        )
+    viewer = _ViewerObserver()
+    try:
+        result = replay(spec, trial, observer=viewer, fps=60.0)
+        if viewer.error is not None:
+            raise UsageError(f"the viewer failed: {viewer.error}")
+        viewer.wait()
+    finally:
+        viewer.close()
+    return result
+
+
+class _ViewerObserver:
+    """Shows each frame in mujoco.viewer's passive window, paced to simulated time. Mouse perturbations
+    in the window would act on the rollout: the comparison afterwards says whether it stayed exact."""
+
+    def __init__(self) -> None:
+        self.handle: Any = None
+        self.error: Exception | None = None
+        self._t0 = 0.0
+
+    def __call__(self, model: Any, data: Any) -> None:
+        if self.error is not None:
+            return
+        try:
+            if self.handle is None:
+                import mujoco.viewer
+
+                self.handle = mujoco.viewer.launch_passive(
+                    model, data, show_left_ui=False, show_right_ui=False
+                )
+                self._t0 = time.perf_counter() - data.time
+            if not self.handle.is_running():
+                return
+            self.handle.sync()
+            ahead = data.time - (time.perf_counter() - self._t0)
+            if ahead > 0:
+                time.sleep(ahead)
+        except Exception as exc:  # noqa: BLE001 - reported after the rollout, never inside it
+            self.error = exc
+
+    def wait(self) -> None:
+        while self.handle is not None and self.handle.is_running():
+            time.sleep(0.1)
+
+    def close(self) -> None:
+        if self.handle is not None:
+            self.handle.close()

@@ -1,0 +1,66 @@
+"""Every registered task runs briefly and its outcome stays finite.
+
+Each task in ``workers.tasks.task_names()`` runs with its shortest settings (the options in ``BRIEF``) at its
+base parameters and at one seeded uniform draw from its bounds; the outcome must be ``ok`` with a finite
+fitness, finite metrics and a finite, positive simulated time for the physics tasks. A newly registered task
+fails ``test_every_task_has_brief_settings`` until it gets an entry in ``BRIEF``, so none goes untested.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Any
+
+import pytest
+
+from workers.contract import TrialOutcome, TrialSpec
+from workers.tasks import get_task, run_trial, task_names
+
+#: Per task: the options that make one trial as short as it can be, and whether it simulates physics.
+BRIEF: dict[str, tuple[dict[str, Any], bool]] = {
+    "bench.rastrigin": ({}, False),
+    "bench.rosenbrock": ({}, False),
+    "bench.sphere": ({}, False),
+    "cheetah.run": ({"settle_s": 0.2, "actuate_s": 0.5}, True),
+    "nao.beacon_walk": ({"time_limit_s": 0.5}, True),
+}
+
+
+def _parameter_sets(name: str, options: dict[str, Any]) -> list[tuple[str, dict[str, float]]]:
+    task = get_task(name)
+    parameters = task.parameters(task.resolve_options(options))
+    rng = random.Random(name)
+    return [
+        ("base", {p.name: p.base for p in parameters}),
+        ("uniform", {p.name: rng.uniform(p.low, p.high) for p in parameters}),
+    ]
+
+
+def _check_finite(outcome: TrialOutcome, physics: bool) -> None:
+    assert outcome.status == "ok", f"{outcome.status}: {outcome.error}"
+    assert outcome.fitness is not None and math.isfinite(outcome.fitness)
+    for key, value in outcome.metrics.items():
+        assert math.isfinite(float(value)), f"metric {key} = {value}"
+    assert math.isfinite(outcome.sim_seconds) and math.isfinite(outcome.wall_seconds)
+    if physics:
+        assert outcome.sim_seconds > 0.0
+
+
+def test_every_task_has_brief_settings() -> None:
+    missing = sorted(set(task_names()) - set(BRIEF))
+    assert not missing, f"add brief settings to tests/test_every_task.py for: {', '.join(missing)}"
+
+
+@pytest.mark.parametrize("name", task_names())
+def test_task_runs_briefly_and_stays_finite(name: str) -> None:
+    if name not in BRIEF:
+        pytest.fail(f"no brief settings for task {name!r} in tests/test_every_task.py")
+    options, physics = BRIEF[name]
+    for trial_id, (label, params) in enumerate(_parameter_sets(name, options)):
+        spec = TrialSpec(trial_id=trial_id, task=name, params=params, seed=11, options=dict(options))
+        outcome = run_trial(spec)
+        try:
+            _check_finite(outcome, physics)
+        except AssertionError as exc:
+            raise AssertionError(f"{name}, {label} parameters: {exc}") from None
