@@ -22,6 +22,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 from sqlalchemy import func, insert, select, text, update
 
 from campaign import results
@@ -163,7 +164,7 @@ def timed(label: str, action: Callable[[], Any], repeat: int = 3) -> Any:
         start = time.perf_counter()
         value = action()
         best = min(best, time.perf_counter() - start)
-    size = f" ({len(value):,} rows)" if hasattr(value, "__len__") else ""
+    size = f" ({len(value):,} rows)" if isinstance(value, (list, pd.DataFrame)) else ""
     print(f"{label:<58} {best:8.3f} s{size}")
     return value
 
@@ -200,12 +201,10 @@ def measure(store: Store, generations: int) -> None:
     timed(
         "view generation_summary, one campaign",
         lambda: reader.sql("SELECT * FROM generation_summary WHERE campaign = :c", c=NAME),
-        repeat=1,
     )
     timed(
         "view best_individuals, one campaign",
         lambda: reader.sql("SELECT * FROM best_individuals WHERE campaign = :c", c=NAME),
-        repeat=1,
     )
     one_generation = "SELECT * FROM trials_flat WHERE campaign = :c AND generation = :g"
     timed("view trials_flat, one generation", lambda: reader.sql(one_generation, c=NAME, g=middle))

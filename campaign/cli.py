@@ -395,7 +395,9 @@ def replay(
     fps: Annotated[float, typer.Option(help="video frames per simulated second", min=1.0)] = 25.0,
     width: Annotated[int, typer.Option(help="video width in pixels", min=16)] = 320,
     height: Annotated[int, typer.Option(help="video height in pixels", min=16)] = 240,
-    shadows: Annotated[bool, typer.Option("--shadows", help="draw shadows and reflections (slower)")] = False,
+    quality: Annotated[
+        bool, typer.Option("--quality", help="shadows, reflections, antialiasing (slow without a GPU)")
+    ] = False,
     store: StoreOption = None,
 ) -> None:
     """Run stored trials again and check they reproduce the stored outcome bit for bit (exit 6 if not)."""
@@ -412,7 +414,7 @@ def replay(
         exact = True
         for t in trials:
             if t is shown and video is not None:
-                result, clip = rp.record(spec, t, video, fps, width, height, shadows)
+                result, clip = rp.record(spec, t, video, fps, width, height, quality)
                 out.print(f"video: {clip.path} ({clip.frames} frames at {fps:g} fps, {clip.backend}, "
                           f"{clip.render_s:.1f} s)")
             elif t is shown:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from campaign.errors import UsageError
 from campaign.results import Results
@@ -101,6 +102,7 @@ def progress_figure(generations: dict[str, pd.DataFrame]) -> Figure:
         )
         axes.plot(closed["generation"], closed["mean_fitness"], "--", color=color, label=f"{name}: mean")
     axes.set_xlabel("generation")
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes.set_ylabel("fitness")
     axes.set_title("fitness per generation")
     axes.grid(alpha=0.3)

@@ -110,11 +110,10 @@ def trials_of(
         .order_by(Trial.repeat)
     )
     with store.read() as session:
-        rows = session.execute(query).all()
-    if not rows:
+        trials = [_stored(t, member, params, number) for t, member, params, number in session.execute(query)]
+    if not trials:
         what = f"trial {trial_id}" if trial_id is not None else f"individual {individual}"
         raise UsageError(f"campaign {info.name!r} has no {what}")
-    trials = [_stored(t, member, params, number) for t, member, params, number in rows]
     unfinished = [t for t in trials if t.status not in FINAL_TRIAL_STATUSES]
     if unfinished:
         ids = ", ".join(str(t.id) for t in unfinished)
@@ -254,7 +253,7 @@ def record(
     fps: float = 25.0,
     width: int = 320,
     height: int = 240,
-    shadows: bool = False,
+    quality: bool = False,
 ) -> tuple[ReplayResult, Video]:
     """Replay the trial, drawing it offscreen, and write the frames to ``path`` (.gif or .mp4)."""
     from workers.render import FrameRecorder, RenderError, check_video_path, write_video
@@ -263,7 +262,7 @@ def record(
         check_video_path(path)
         if not get_task(spec.task).observable:
             raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout, so no video")
-        with FrameRecorder(width, height, shadows=shadows) as recorder:
+        with FrameRecorder(width, height, quality=quality) as recorder:
             result = replay(spec, trial, observer=recorder, fps=fps)
             recorder.check()
             backend = recorder.backend

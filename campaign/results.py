@@ -30,13 +30,11 @@ from sqlalchemy import (
     Float,
     Integer,
     Select,
-    String,
     Text,
     cast,
     func,
     select,
     text,
-    type_coerce,
 )
 from sqlalchemy.orm import InstrumentedAttribute, Session
 
@@ -345,9 +343,10 @@ class _Reader:
         return 2 * per_campaign.get(campaign_id, 0) >= sum(per_campaign.values())
 
     def _readable(self, column: Attribute) -> ColumnElement[Any]:
-        # SQLite keeps timestamps as text: one vectorised parse beats building a datetime per value.
-        if self.sqlite and isinstance(column.type, DateTime):
-            return type_coerce(column, String)
+        # Timestamps come as text on both backends: one vectorised parse of ISO 8601 text beats building
+        # a datetime per value (and pandas converting each of those again).
+        if isinstance(column.type, DateTime):
+            return cast(column, Text)
         return column
 
 
@@ -383,11 +382,7 @@ def _converter(column: Attribute) -> Callable[[Sequence[Any]], Any]:
     """How the values of one store column become a frame column of the right dtype."""
     kind, nullable = column.type, column.expression.nullable
     if isinstance(kind, DateTime):
-        return lambda values: (
-            pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601")
-            .astype(TIMESTAMP)
-            .array
-        )
+        return _timestamps
     if isinstance(kind, Boolean):
         return lambda values: pd.array(list(values), dtype="boolean")
     if isinstance(kind, Integer):
@@ -397,6 +392,12 @@ def _converter(column: Attribute) -> Callable[[Sequence[Any]], Any]:
     if isinstance(kind, Float):
         return lambda values: np.asarray(values, dtype=float)
     return list
+
+
+def _timestamps(values: Sequence[Any]) -> Any:
+    """Timestamp text (SQLite's naive UTC, PostgreSQL's with an offset) -> UTC timestamps."""
+    parsed = pd.to_datetime(pd.Series(values, dtype=object), utc=True, format="ISO8601")
+    return parsed.astype(TIMESTAMP).array
 
 
 def _dataframe(columns: Columns, first: list[str]) -> pd.DataFrame:

@@ -171,3 +171,31 @@ def ray_local(_ray_session: None) -> None:
 
     if not ray.is_initialized():
         ray_init_local()
+
+
+_REFERENCES: dict[str, dict[str, list[tuple]]] = {}
+
+
+def reference_snapshot(text: str, directory) -> dict[str, list[tuple]]:  # type: ignore[no-untyped-def]
+    """The store snapshot of an uninterrupted inline run of a campaign file, computed once per session."""
+    if text not in _REFERENCES:
+        from campaign import spec as spec_module
+        from campaign.executors.inline import InlineExecutor
+        from campaign.loop import CampaignRunner
+        from campaign.store.engine import open_store
+
+        url = f"sqlite:///{directory / f'reference-{len(_REFERENCES)}.db'}"
+        store = open_store(url)
+        try:
+            CampaignRunner(store, spec_module.loads(text, "reference.toml"), InlineExecutor()).run()
+        finally:
+            store.dispose()
+        _REFERENCES[text] = store_snapshot(url)
+    return _REFERENCES[text]
+
+
+@pytest.fixture
+def reference(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """``reference(text)``: the snapshot of an uninterrupted run of that campaign file."""
+    directory = tmp_path_factory.mktemp("references")
+    return lambda text: reference_snapshot(text, directory)

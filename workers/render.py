@@ -11,6 +11,7 @@ A ``FrameRecorder`` is an observer for ``Task.observe``: it only reads the model
 
 from __future__ import annotations
 
+import copy
 import importlib
 import os
 from dataclasses import dataclass
@@ -67,7 +68,11 @@ def open_gl_context(width: int, height: int) -> tuple[Any, str]:
 
 
 class OffscreenView:
-    """One model drawn offscreen at a fixed size through a tracking camera."""
+    """One model drawn offscreen at a fixed size through a tracking camera.
+
+    The fast default draws no shadows, reflections or multisampling: with Mesa's software rasteriser each
+    of those costs a multiple of the frame time. ``quality`` turns all three on (the model's own settings).
+    """
 
     def __init__(
         self,
@@ -75,8 +80,7 @@ class OffscreenView:
         width: int,
         height: int,
         camera: CameraSettings = CameraSettings(),
-        shadows: bool = False,
-        reflections: bool = False,
+        quality: bool = False,
     ) -> None:
         offwidth, offheight = model.vis.global_.offwidth, model.vis.global_.offheight
         if width > offwidth or height > offheight:
@@ -88,9 +92,13 @@ class OffscreenView:
         self.width, self.height = width, height
         self.context, self.backend = open_gl_context(width, height)
         self.scene = mujoco.MjvScene(model, maxgeom=10_000)
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = reflections
-        self.mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality
+        # The GL resources come from a copy, so that the task's cached model is never changed.
+        gl_model = copy.copy(model)
+        if not quality:
+            gl_model.vis.quality.offsamples = 0
+        self.mjr = mujoco.MjrContext(gl_model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
         self.option = mujoco.MjvOption()
         self.camera = _tracking_camera(model, camera)
@@ -155,12 +163,11 @@ class FrameRecorder:
         width: int = 320,
         height: int = 240,
         camera: CameraSettings = CameraSettings(),
-        shadows: bool = False,
-        reflections: bool = False,
+        quality: bool = False,
     ) -> None:
         self.width, self.height = width, height
         self.camera = camera
-        self.shadows, self.reflections = shadows, reflections
+        self.quality = quality
         self.frames: list[np.ndarray] = []
         self.times: list[float] = []
         self.error: Exception | None = None
@@ -171,9 +178,7 @@ class FrameRecorder:
             return
         try:
             if self._view is None:
-                self._view = OffscreenView(
-                    model, self.width, self.height, self.camera, self.shadows, self.reflections
-                )
+                self._view = OffscreenView(model, self.width, self.height, self.camera, self.quality)
             self.frames.append(self._view.render(data))
             self.times.append(float(data.time))
         except Exception as exc:  # noqa: BLE001 - kept and raised by check(), after the rollout
@@ -214,7 +219,8 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
     if suffix == ".gif":
         from PIL import Image
 
-        images = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for f in frames]
+        # Octree keeps small saturated regions (a distant beacon) that median cut merges into the floor.
+        images = [Image.fromarray(f).quantize(colors=256, method=Image.Quantize.FASTOCTREE) for f in frames]
         images[0].save(
             path,
             save_all=True,

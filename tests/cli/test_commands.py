@@ -116,8 +116,10 @@ def test_export_writes_every_table(started, tmp_path: Path) -> None:  # type: ig
     _, url = started
     out = tmp_path / "out"
     for fmt in ("csv", "parquet"):
-        invoke("export", "cli", "--store", url, "--format", fmt, "--out", str(out / fmt))
-        names = {p.name for p in (out / fmt).iterdir()}
+        printed = invoke("export", "cli", "--store", url, "--format", fmt, "--out", str(out / fmt))
+        paths = [Path(line) for line in printed.split()]
+        assert all(p.exists() for p in paths), printed
+        names = {p.name for p in paths}
         assert {f"{t}.{fmt}" for t in ("campaigns", "generations", "individuals", "trials")} <= names, names
 
 

@@ -62,15 +62,9 @@ def start(path: Path, url: str) -> subprocess.Popen[str]:
     )
 
 
-def interrupt_then_resume(tmp_path: Path, executor: str, sig: signal.Signals, snapshot) -> None:  # type: ignore[no-untyped-def]
+def interrupt_then_resume(tmp_path: Path, executor: str, sig: signal.Signals, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "c.toml"
     path.write_text(SPEC.format(executor=executor))
-    reference = f"sqlite:///{tmp_path / 'reference.db'}"
-    done = subprocess.run(
-        [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", reference, "--executor", "inline"],
-        capture_output=True, text=True, timeout=300,
-    )
-    assert done.returncode == 0, done.stderr
     url = f"sqlite:///{tmp_path / 'store.db'}"
     proc = start(path, url)
     deadline = time.monotonic() + 120
@@ -86,14 +80,14 @@ def interrupt_then_resume(tmp_path: Path, executor: str, sig: signal.Signals, sn
     out, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err
     assert "resumed and finished" in out
-    assert snapshot(url) == snapshot(reference)
+    assert snapshot(url) == reference(SPEC.format(executor=executor))
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_inline_run_then_resume(sig: signal.Signals, tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
-    interrupt_then_resume(tmp_path, "inline", sig, snapshot)
+def test_interrupt_inline_run_then_resume(sig: signal.Signals, tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
+    interrupt_then_resume(tmp_path, "inline", sig, snapshot, reference)
 
 
 @pytest.mark.ray
-def test_ctrl_c_on_ray_then_resume(tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
-    interrupt_then_resume(tmp_path, "ray", signal.SIGINT, snapshot)
+def test_ctrl_c_on_ray_then_resume(tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
+    interrupt_then_resume(tmp_path, "ray", signal.SIGINT, snapshot, reference)

@@ -85,14 +85,6 @@ def campaign_file(tmp_path: Path) -> Path:
     return path
 
 
-@pytest.fixture
-def reference(tmp_path: Path, campaign_file: Path, snapshot):  # type: ignore[no-untyped-def]
-    url = f"sqlite:///{tmp_path / 'reference.db'}"
-    result = cli("start", str(campaign_file), "--store", url, "--executor", "inline")
-    assert result.returncode == 0, result.stderr
-    return snapshot(url)
-
-
 @pytest.mark.parametrize(("point", "nth"), NAMED_POINTS, ids=[f"{p}-{n}" for p, n in NAMED_POINTS])
 def test_kill_at_named_point_then_restart(point: str, nth: int, store_url: str, campaign_file: Path, reference, snapshot) -> None:  # type: ignore[no-untyped-def]
     crashed = subprocess.run(
@@ -104,7 +96,7 @@ def test_kill_at_named_point_then_restart(point: str, nth: int, store_url: str, 
     result = cli("start", str(campaign_file), "--store", store_url, "--executor", "inline")
     assert result.returncode == 0, result.stderr
     check_store(store_url)
-    assert snapshot(store_url) == reference
+    assert snapshot(store_url) == reference(SPEC)
 
 
 def ok_trials(url: str) -> int:
@@ -118,13 +110,12 @@ def ok_trials(url: str) -> int:
         engine.dispose()
 
 
-def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
     """Ten SIGKILLs at seeded random moments (most in the middle of the work), then a run to the end."""
     path = tmp_path / "longer.toml"
-    path.write_text(SPEC.replace("generations = 4", "generations = 16").replace("delay_s = 0.003", "delay_s = 0.01"))
+    text = SPEC.replace("generations = 4", "generations = 16").replace("delay_s = 0.003", "delay_s = 0.01")
+    path.write_text(text)
     total = 16 * 6 * 3
-    reference_url = f"sqlite:///{tmp_path / 'reference.db'}"
-    assert cli("start", str(path), "--store", reference_url, "--executor", "inline").returncode == 0
     rng = random.Random(20261213)
     progress = []
     for _ in range(10):
@@ -148,4 +139,4 @@ def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot)
     assert result.returncode == 0, result.stderr
     check_store(store_url, total)
     assert ok_trials(store_url) == total
-    assert snapshot(store_url) == snapshot(reference_url)
+    assert snapshot(store_url) == reference(text)
