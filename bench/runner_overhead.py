@@ -12,8 +12,8 @@ Scenarios (issue 4, "Measure"):
   cores are shared with whatever else runs, so read it as a lower bound).
 
 Each scenario is measured through a *mode*: ``executor`` times ``RayExecutor.run`` alone, with its actors
-already up (a campaign pays the actor start once; it is printed separately). A ``loop`` mode that times the
-same trials through the coordinator and the store plugs into ``MODES`` with the same signature.
+already up (a campaign pays the actor start once; it is printed separately); ``loop`` (``--mode loop``)
+times the same trials as a whole campaign through the coordinator, the SQLite store and the executor.
 
 The machine is noisy (10-40 % between passes): compare the ratios printed in one run, not absolute times.
 """
@@ -66,7 +66,51 @@ def time_executor(specs: list[TrialSpec], workers: int, executor_options: dict[s
     return Timing(wall_s=wall, trials=len(specs), calls=calls, startup_s=startup)
 
 
-MODES: dict[str, Mode] = {"executor": time_executor}
+def time_loop(specs: list[TrialSpec], workers: int, executor_options: dict[str, Any]) -> Timing:
+    """The same trials as a whole campaign: coordinator, SQLite store and Ray executor together.
+
+    The trials become a ``grid`` over ``x0`` with the specs' task options, 100 points per generation, so
+    the figure includes writing every generation, recording every outcome and closing every generation.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from campaign import spec as spec_module
+    from campaign.loop import CampaignRunner
+    from campaign.store.engine import open_store
+
+    options = "\n".join(f"{k} = {v!r}" for k, v in specs[0].options.items())
+    text = f"""
+[campaign]
+name = "overhead"
+[task]
+name = "bench.sphere"
+dimensions = 2
+{options}
+[strategy]
+kind = "grid"
+batch = 100
+values = {{ x0 = {{ low = -1.0, high = 1.0, count = {len(specs)} }} }}
+fixed = {{ x1 = 0.5 }}
+"""
+    with tempfile.TemporaryDirectory() as folder, RayExecutor(workers=workers, **executor_options) as executor:
+        start = time.perf_counter()
+        deadline = time.monotonic() + 60
+        warm_up = [_sphere(-1 - i, {}) for i in range(workers)]
+        while len(executor.worker_pids()) < workers and time.monotonic() < deadline:
+            _drain(executor.run(warm_up))
+        startup = time.perf_counter() - start
+        store = open_store(f"sqlite:///{Path(folder) / 'overhead.db'}")
+        calls_before = executor.stats.calls
+        start = time.perf_counter()
+        CampaignRunner(store, spec_module.loads(text, "overhead.toml"), executor).run()
+        wall = time.perf_counter() - start
+        calls = executor.stats.calls - calls_before
+        store.dispose()
+    return Timing(wall_s=wall, trials=len(specs), calls=calls, startup_s=startup)
+
+
+MODES: dict[str, Mode] = {"executor": time_executor, "loop": time_loop}
 
 
 def _drain(items: Any) -> list[TrialOutcome]:

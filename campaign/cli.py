@@ -413,15 +413,16 @@ def replay(
         shown = rp.showcase(trials) if video is not None or viewer else None
         exact = True
         for t in trials:
+            clip = None
             if t is shown and video is not None:
                 result, clip = rp.record(spec, t, video, fps, width, height, quality)
-                out.print(f"video: {clip.path} ({clip.frames} frames at {fps:g} fps, {clip.backend}, "
-                          f"{clip.render_s:.1f} s)")
             elif t is shown:
                 result = rp.view(spec, t)
             else:
                 result = rp.replay(spec, t)
             exact = _print_replay(info.name, result) and exact
+            if clip is not None:
+                out.print(f"  video: {clip.path} ({clip.frames} frames at {fps:g} fps, {clip.backend})")
     except CampaignError as exc:
         raise _fail(exc) from None
     if not exact:

@@ -276,12 +276,8 @@ class CampaignRunner:
         return self.spec.start_for(parent_best)
 
     def _stop_reason(self, info: CampaignInfo, state: dict[str, Any]) -> str | None:
-        history = repo.generations(self.store, info.id)
-        reason = check_stop(
-            self.rules,
-            best=[g.best_fitness for g in history],
-            trials=[g.trials_total for g in history],
-        )
+        best, trials = repo.generation_history(self.store, info.id)
+        reason = check_stop(self.rules, best=best, trials=trials)
         return reason or self.strategy.stop(state)
 
     def _trial_spec(self, trial: repo.PendingTrial) -> TrialSpec:

@@ -256,22 +256,22 @@ def record(
     quality: bool = False,
 ) -> tuple[ReplayResult, Video]:
     """Replay the trial, drawing it offscreen, and write the frames to ``path`` (.gif or .mp4)."""
-    from workers.render import FrameRecorder, RenderError, check_video_path, write_video
+    from workers.render import FrameRecorder, RenderError, VideoFile
 
     try:
-        check_video_path(path)
+        video = VideoFile(path, fps)
         if not get_task(spec.task).observable:
             raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout, so no video")
-        with FrameRecorder(width, height, quality=quality) as recorder:
+        with FrameRecorder(width, height, quality=quality, sink=video.append) as recorder:
             result = replay(spec, trial, observer=recorder, fps=fps)
             recorder.check()
             backend = recorder.backend
         start = time.perf_counter()
-        written = write_video(recorder.frames, path, fps)
+        written = video.close()
     except RenderError as exc:
         raise UsageError(str(exc)) from None
     render_s = result.wall_s + time.perf_counter() - start
-    return result, Video(written, len(recorder.frames), backend, render_s)
+    return result, Video(written, video.count, backend, render_s)
 
 
 def view(spec: spec_module.CampaignSpec, trial: StoredTrial) -> ReplayResult:

@@ -68,7 +68,7 @@ def _settings(store: Store, info: repo.CampaignInfo) -> str:
         ("description", info.description or "-"),
         ("task", info.task),
         ("strategy", info.strategy),
-        ("seed", info.seed),
+        ("seed", str(info.seed)),
         ("status", info.status),
         ("stop reason", info.stop_reason or "-"),
         ("created", f"{info.created_at:%Y-%m-%d %H:%M:%S} UTC"),

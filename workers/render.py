@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import importlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
@@ -154,8 +155,9 @@ def _robot_distance(model: mujoco.MjModel, body: int) -> float:
 class FrameRecorder:
     """An observer that draws every frame it is shown; use it as a context manager, or call ``close``.
 
-    It never raises inside a rollout: the first rendering error stops recording and is kept in ``error``,
-    so a broken GL setup cannot be mistaken for a failed trial; ``check`` raises it afterwards.
+    Frames go to ``sink`` (a ``VideoFile.append``) if given, else they are kept in ``frames``. It never
+    raises inside a rollout: the first error stops recording and is kept in ``error``, so a broken GL setup
+    cannot be mistaken for a failed trial; ``check`` raises it afterwards.
     """
 
     def __init__(
@@ -164,10 +166,12 @@ class FrameRecorder:
         height: int = 240,
         camera: CameraSettings = CameraSettings(),
         quality: bool = False,
+        sink: Callable[[np.ndarray], None] | None = None,
     ) -> None:
         self.width, self.height = width, height
         self.camera = camera
         self.quality = quality
+        self.sink = sink
         self.frames: list[np.ndarray] = []
         self.times: list[float] = []
         self.error: Exception | None = None
@@ -179,10 +183,19 @@ class FrameRecorder:
         try:
             if self._view is None:
                 self._view = OffscreenView(model, self.width, self.height, self.camera, self.quality)
-            self.frames.append(self._view.render(data))
+            frame = self._view.render(data)
+            if self.sink is not None:
+                self.sink(frame)
+            else:
+                self.frames.append(frame)
             self.times.append(float(data.time))
         except Exception as exc:  # noqa: BLE001 - kept and raised by check(), after the rollout
             self.error = exc
+
+    @property
+    def count(self) -> int:
+        """Frames drawn so far."""
+        return len(self.times)
 
     @property
     def backend(self) -> str | None:
@@ -207,39 +220,65 @@ class FrameRecorder:
         self.close()
 
 
+class VideoFile:
+    """A ``.gif`` (Pillow) or ``.mp4`` (H.264 through imageio-ffmpeg) written frame by frame.
+
+    An MP4 streams to ffmpeg; a GIF keeps each frame only as its palette image (one byte a pixel) until
+    ``close``, so a long replay never holds its RGB frames in memory.
+    """
+
+    def __init__(self, path: str | Path, fps: float) -> None:
+        check_video_path(path)
+        self.path = Path(path)
+        self.fps = fps
+        self.count = 0
+        self._gif: list[Any] = []
+        self._mp4: Any = None
+
+    def append(self, frame: np.ndarray) -> None:
+        if self.path.suffix.lower() == ".gif":
+            from PIL import Image
+
+            # Octree keeps small saturated regions (a distant beacon) that median cut merges into the floor.
+            self._gif.append(Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.FASTOCTREE))
+        else:
+            if self._mp4 is None:
+                import imageio.v2 as imageio
+
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._mp4 = imageio.get_writer(
+                    self.path, fps=self.fps, codec="libx264", quality=7, macro_block_size=8
+                )
+            self._mp4.append_data(frame)
+        self.count += 1
+
+    def close(self) -> Path:
+        """Finish the file and return its path; refuses a video without frames."""
+        if self._mp4 is not None:
+            self._mp4.close()
+            self._mp4 = None
+        if self._gif:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            first, *rest = self._gif
+            first.save(
+                self.path, save_all=True, append_images=rest, duration=round(1000.0 / self.fps), loop=0
+            )
+            self._gif = []
+        if self.count == 0:
+            raise RenderError(f"{self.path}: no frame was rendered")
+        return self.path
+
+
 def write_video(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
-    """Write frames as ``.gif`` (Pillow) or ``.mp4`` (H.264 through imageio-ffmpeg); returns the path."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in VIDEO_SUFFIXES:
-        raise RenderError(f"{path}: unknown video type {suffix or '(none)'!r}; use .gif or .mp4")
-    if not frames:
-        raise RenderError(f"{path}: no frame was rendered")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".gif":
-        from PIL import Image
-
-        # Octree keeps small saturated regions (a distant beacon) that median cut merges into the floor.
-        images = [Image.fromarray(f).quantize(colors=256, method=Image.Quantize.FASTOCTREE) for f in frames]
-        images[0].save(
-            path,
-            save_all=True,
-            append_images=images[1:],
-            duration=round(1000.0 / fps),
-            loop=0,
-            optimize=False,
-        )
-    else:
-        import imageio.v2 as imageio
-
-        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
-            for frame in frames:
-                writer.append_data(frame)
-    return path
+    """Write frames as ``.gif`` or ``.mp4`` (see VideoFile); returns the path."""
+    video = VideoFile(path, fps)
+    for frame in frames:
+        video.append(frame)
+    return video.close()
 
 
 def check_video_path(path: str | Path) -> None:
-    """Refuse a video file type that ``write_video`` cannot write, before any simulation runs."""
+    """Refuse a video file type that VideoFile cannot write, before any simulation runs."""
     suffix = Path(path).suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise RenderError(f"{path}: unknown video type {suffix or '(none)'!r}; use .gif or .mp4")

@@ -171,7 +171,8 @@ class RayExecutor(Executor):
         self._abandon()  # a previous run left unfinished (its generator dropped mid-way)
         self._run_id += 1
         run_id = self._run_id
-        self._trial_s = None  # learnt afresh: another run may bring other trials
+        # The trial time learnt so far is kept: a campaign's runs are its generations, whose trials are
+        # alike, and the running average adapts if they are not.
         pending: deque[TrialSpec] = deque(specs)
         isolated: deque[TrialSpec] = deque()
         deaths: dict[int, int] = {}

@@ -20,7 +20,7 @@ from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from sqlalchemy import and_, bindparam, func, insert, or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from campaign.errors import LeaseHeldError, StaleEpochError, UsageError
 from campaign.store.engine import Store
@@ -98,9 +98,15 @@ class GenerationInfo:
     failures: int
 
     @classmethod
-    def of(cls, row: Generation) -> GenerationInfo:
+    def summary(cls, row: Generation) -> GenerationInfo:
+        """Without the strategy states (empty ``ask_state``, no ``state``)."""
+        return cls.of(row, states=False)
+
+    @classmethod
+    def of(cls, row: Generation, states: bool = True) -> GenerationInfo:
         return cls(
-            id=row.id, number=row.number, status=row.status, ask_state=row.ask_state, state=row.state,
+            id=row.id, number=row.number, status=row.status,
+            ask_state=row.ask_state if states else {}, state=row.state if states else None,
             population=row.population, trials_total=row.trials_total, best_fitness=row.best_fitness,
             mean_fitness=row.mean_fitness, trials_done=row.trials_done, successes=row.successes,
             failures=row.failures,
@@ -285,17 +291,35 @@ def release_lease(store: Store, lease: Lease, status: str | None = None, reason:
 def last_generation(store: Store, campaign_id: int) -> GenerationInfo | None:
     with store.read() as session:
         row = session.scalar(
-            select(Generation).where(Generation.campaign_id == campaign_id).order_by(Generation.number.desc())
+            select(Generation)
+            .where(Generation.campaign_id == campaign_id)
+            .order_by(Generation.number.desc())
+            .limit(1)
         )
         return GenerationInfo.of(row) if row is not None else None
 
 
+def generation_history(store: Store, campaign_id: int) -> tuple[list[float | None], list[int]]:
+    """Best fitness and trial count of every closed generation, oldest first (what the stop rules read)."""
+    with store.read() as session:
+        rows = session.execute(
+            select(Generation.best_fitness, Generation.trials_total)
+            .where(Generation.campaign_id == campaign_id, Generation.status == "closed")
+            .order_by(Generation.number)
+        ).all()
+    return [r[0] for r in rows], [r[1] for r in rows]
+
+
 def generations(store: Store, campaign_id: int) -> list[GenerationInfo]:
+    """Every generation's summary row, oldest first (the strategy states are not loaded)."""
     with store.read() as session:
         rows = session.scalars(
-            select(Generation).where(Generation.campaign_id == campaign_id).order_by(Generation.number)
+            select(Generation)
+            .options(defer(Generation.ask_state), defer(Generation.state))
+            .where(Generation.campaign_id == campaign_id)
+            .order_by(Generation.number)
         )
-        return [GenerationInfo.of(r) for r in rows]
+        return [GenerationInfo.summary(r) for r in rows]
 
 
 def create_generation(

@@ -14,6 +14,8 @@ while the settings are validated, from the axis sizes alone, before anything is 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from typing import Any, Literal
 
@@ -150,7 +152,10 @@ class Grid(Strategy):
         return {
             "kind": self.kind,
             "names": list(s.values),
-            "axes": [axis.values() for axis in s.values.values()],
+            # The axes follow from the settings, which the store keeps with the campaign; the state holds only
+            # their digest, so it stays small however large the grid, and a resumed grid that would compute
+            # other points is refused instead of repeating or forgetting one.
+            "axes_digest": self._axes_digest(self._axes()),
             "fixed": {name: float(value) for name, value in s.fixed.items()},
             "total": total,
             "batch": s.batch if s.batch is not None else total,
@@ -165,7 +170,10 @@ class Grid(Strategy):
         if state["cursor"] >= state["total"]:
             raise StrategyError(f"grid exhausted: all {state['total']} points were asked")
         end = min(state["cursor"] + state["batch"], state["total"])
-        params = grid_points(state["names"], state["axes"], state["fixed"], state["cursor"], end)
+        axes = self._axes()
+        if self._axes_digest(axes) != state["axes_digest"]:
+            raise StrategyError("grid: these settings compute other grid points than the stored campaign's")
+        params = grid_points(state["names"], axes, state["fixed"], state["cursor"], end)
         return [Candidate(p, "grid") for p in params], dict(state, pending=[state["cursor"], end])
 
     def tell(self, state: dict[str, Any], fitness: list[float]) -> dict[str, Any]:
@@ -177,6 +185,13 @@ class Grid(Strategy):
         if is_usable(values[top]) and (best is None or values[top] > best["fitness"]):
             best = {"index": first + top, "fitness": values[top]}
         return dict(state, cursor=end, pending=None, generation=state["generation"] + 1, best=best)
+
+    def _axes(self) -> list[list[float]]:
+        return [axis.values() for axis in self.settings.values.values()]
+
+    @staticmethod
+    def _axes_digest(axes: list[list[float]]) -> str:
+        return hashlib.sha256(json.dumps(axes).encode()).hexdigest()[:16]
 
     def stop(self, state: dict[str, Any]) -> str | None:
         if state["pending"] is None and state["cursor"] >= state["total"]:

@@ -96,3 +96,17 @@ def test_the_robot_crosses_a_fixed_camera_view() -> None:
     # walking along +x, seen from the side: the robot moves right across the image
     assert centroids[-1] - centroids[0] > 15, centroids
     assert len(recorder.times) == len(recorder.frames) and recorder.times[-1] > 2.4
+
+
+def test_without_any_gl_backend_the_error_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    from workers import render
+
+    def missing(name: str) -> None:
+        raise ImportError(f"no {name}")
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(render.importlib, "import_module", missing)
+    with pytest.raises(RenderError, match="libosmesa6") as caught:
+        open_gl_context(8, 8)
+    assert "egl: ImportError: no mujoco.egl" in str(caught.value)
+    assert "osmesa: ImportError: no mujoco.osmesa" in str(caught.value)
