@@ -38,6 +38,8 @@ class _Tally:
         self.done = 0
         self.failed = 0
         self.recorded = 0
+        #: The rate is measured from the first batch on, so starting the workers does not count.
+        self._first: tuple[float, int] | None = None
         self.best: float | None = None
         self.gen_scores: list[float] = []
 
@@ -48,6 +50,8 @@ class _Tally:
     def add(self, outcomes: list[TrialOutcome]) -> None:
         self.done += len(outcomes)
         self.recorded += len(outcomes)
+        if self._first is None:
+            self._first = (time.monotonic(), self.recorded)
         for o in outcomes:
             if o.status != "ok":
                 self.failed += 1
@@ -57,8 +61,11 @@ class _Tally:
 
     @property
     def rate(self) -> float:
-        elapsed = time.monotonic() - self.started
-        return self.recorded / elapsed if elapsed > 0 else 0.0
+        if self._first is None:
+            return 0.0
+        since, count = self._first
+        elapsed = time.monotonic() - since
+        return (self.recorded - count) / elapsed if elapsed > 0 else 0.0
 
     def eta_s(self) -> float | None:
         rate = self.rate
@@ -175,8 +182,11 @@ def status_lines(store: Store, info: repo.CampaignInfo) -> list[str]:
         f"{counts.failed} failed, {counts.claimed} claimed"
     )
     lines.append(f"  best so far: {_fmt(info.best_fitness)}")
-    elapsed = (repo.utcnow() - info.created_at).total_seconds()
-    lines.append(f"  elapsed since creation: {_duration(elapsed)}")
+    end = info.finished_at if info.status == "finished" and info.finished_at else repo.utcnow()
+    elapsed = (end - info.created_at).total_seconds()
+    lines.append(f"  {'took' if info.status == 'finished' else 'elapsed since creation'}: {_duration(elapsed)}")
+    if info.status == "finished":
+        return lines
     rate = _trial_rate(store, info)
     if rate and limit:
         remaining = counts.total - counts.done + max(0, limit - last.number - 1) * last.trials_total

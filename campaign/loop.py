@@ -186,7 +186,7 @@ class CampaignRunner:
         self.strategy = spec.make_strategy()
         self.rules = StopRules(
             generations=spec.stop.generations, trials=spec.stop.trials, target=spec.stop.target,
-            patience=spec.stop.patience,
+            patience=spec.stop.patience, min_improvement=spec.stop.min_improvement,
         )
         #: Named points where a test may inject a crash (tests/reliability).
         self.hooks = hooks or {}

@@ -63,6 +63,8 @@ class StopSection(_Section):
     trials: int | None = Field(default=None, ge=1)
     target: float | None = None
     patience: int | None = Field(default=None, ge=1)
+    #: What counts as an improvement for ``patience``: the best must rise by more than this.
+    min_improvement: float = Field(default=0.0, ge=0)
 
 
 class ExecutionSection(_Section):

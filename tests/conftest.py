@@ -173,11 +173,11 @@ def ray_local(_ray_session: None) -> None:
         ray_init_local()
 
 
-_REFERENCES: dict[str, dict[str, list[tuple]]] = {}
+_REFERENCES: dict[str, str] = {}
 
 
-def reference_snapshot(text: str, directory) -> dict[str, list[tuple]]:  # type: ignore[no-untyped-def]
-    """The store snapshot of an uninterrupted inline run of a campaign file, computed once per session."""
+def reference_snapshot(text: str, directory, ignore: set[str] = frozenset()) -> dict[str, list[tuple]]:  # type: ignore[no-untyped-def]
+    """The store snapshot of an uninterrupted inline run of a campaign file; the run happens once a session."""
     if text not in _REFERENCES:
         from campaign import spec as spec_module
         from campaign.executors.inline import InlineExecutor
@@ -190,12 +190,12 @@ def reference_snapshot(text: str, directory) -> dict[str, list[tuple]]:  # type:
             CampaignRunner(store, spec_module.loads(text, "reference.toml"), InlineExecutor()).run()
         finally:
             store.dispose()
-        _REFERENCES[text] = store_snapshot(url)
-    return _REFERENCES[text]
+        _REFERENCES[text] = url
+    return store_snapshot(_REFERENCES[text], ignore=ignore)
 
 
 @pytest.fixture
 def reference(tmp_path_factory):  # type: ignore[no-untyped-def]
-    """``reference(text)``: the snapshot of an uninterrupted run of that campaign file."""
+    """``reference(text, ignore=...)``: the snapshot of an uninterrupted run of that campaign file."""
     directory = tmp_path_factory.mktemp("references")
-    return lambda text: reference_snapshot(text, directory)
+    return lambda text, ignore=frozenset(): reference_snapshot(text, directory, ignore)

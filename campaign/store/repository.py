@@ -384,50 +384,44 @@ def pending_trials(store: Store, generation_id: int) -> list[PendingTrial]:
         return [PendingTrial(*row) for row in rows]
 
 
-_RECORD = (
-    update(Trial)
-    .where(
-        and_(
-            Trial.id == bindparam("t_id"),
-            Trial.attempt == bindparam("t_attempt"),
-            # Spelled out rather than IN (...): an expanding IN cannot be used with executemany.
-            or_(Trial.status == "pending", Trial.status == "claimed"),
-        )
-    )
-    .values(
-        status=bindparam("t_status"),
-        fitness=bindparam("t_fitness"),
-        score=bindparam("t_score"),
-        success=bindparam("t_success"),
-        falls=bindparam("t_falls"),
-        metrics=bindparam("t_metrics"),
-        error=bindparam("t_error"),
-        sim_seconds=bindparam("t_sim"),
-        wall_seconds=bindparam("t_wall"),
-        finished_at=bindparam("t_finished"),
-        lease_owner=None,
-        lease_expires_at=None,
-    )
+#: The outcome UPDATE, run through the driver directly: building SQLAlchemy parameters row by row costs
+#: more than the UPDATE itself at the batch sizes the loop writes. Columns, in parameter order.
+_RECORD_COLUMNS = (
+    "status", "fitness", "score", "success", "falls", "metrics", "error", "sim_seconds", "wall_seconds",
+    "finished_at",
 )
 
 
-def outcome_row(outcome: TrialOutcome, failure_score: float, now: datetime) -> dict[str, Any]:
+def _record_sql(dialect: str) -> str:
+    mark, json_mark = ("?", "?") if dialect == "sqlite" else ("%s", "%s::json")
+    sets = ", ".join(
+        f"{c} = {json_mark if c == 'metrics' else mark}" for c in _RECORD_COLUMNS
+    )
+    # Spelled out rather than IN (...): the statement is run once per row by executemany.
+    return (
+        f"UPDATE trials SET {sets}, lease_owner = NULL, lease_expires_at = NULL "
+        f"WHERE id = {mark} AND attempt = {mark} AND (status = 'pending' OR status = 'claimed')"
+    )
+
+
+def outcome_row(outcome: TrialOutcome, failure_score: float, finished: Any) -> tuple[Any, ...]:
+    """One outcome as the UPDATE's parameters (see ``_RECORD_COLUMNS``, then id and attempt)."""
     ok = outcome.status == "ok"
     falls = outcome.metrics.get("falls")
-    return {
-        "t_id": outcome.trial_id,
-        "t_attempt": outcome.attempt,
-        "t_status": outcome.status,
-        "t_fitness": outcome.fitness if ok else None,
-        "t_score": outcome.fitness if ok else failure_score,
-        "t_success": bool(outcome.success) if ok else False,
-        "t_falls": int(falls) if falls is not None else None,
-        "t_metrics": outcome.metrics,
-        "t_error": outcome.error,
-        "t_sim": outcome.sim_seconds,
-        "t_wall": outcome.wall_seconds,
-        "t_finished": now,
-    }
+    return (
+        outcome.status,
+        outcome.fitness if ok else None,
+        outcome.fitness if ok else failure_score,
+        bool(outcome.success) if ok else False,
+        int(falls) if falls is not None else None,
+        json.dumps(outcome.metrics),
+        outcome.error,
+        outcome.sim_seconds,
+        outcome.wall_seconds,
+        finished,
+        outcome.trial_id,
+        outcome.attempt,
+    )
 
 
 def record_outcomes(
@@ -446,13 +440,16 @@ def record_outcomes(
     (external trials), which are fenced by the trial's own claim instead.
     """
     now = utcnow()
-    rows = [outcome_row(o, failure_score, now) for o in outcomes]
+    dialect = store.engine.dialect.name
+    # SQLite keeps DateTime as text in SQLAlchemy's own format; PostgreSQL takes the datetime itself.
+    finished = now.strftime("%Y-%m-%d %H:%M:%S.%f") if dialect == "sqlite" else now
+    rows = [outcome_row(o, failure_score, finished) for o in outcomes]
     if not rows:
         return
     with store.session() as session:
         if lease is not None:
             _fence(session, lease)
-        session.connection().execute(_RECORD, rows)
+        session.connection().exec_driver_sql(_record_sql(dialect), rows)
         if during is not None:
             during()
 

@@ -47,18 +47,21 @@ def run(url: str, text: str, source: str = "c.toml") -> repo.CampaignInfo:
         store.dispose()
 
 
-def test_diverged_trials_are_recorded_and_the_campaign_goes_on(sqlite_url: str) -> None:
-    info = run(sqlite_url, PARENT.format(extra="diverge_probability = 0.3"))
+def test_diverged_trials_are_recorded_and_the_campaign_goes_on(store_url: str) -> None:
+    info = run(store_url, PARENT.format(extra="diverge_probability = 0.3"))
     assert info.status == "finished"
-    engine = create_engine(sqlite_url)
+    engine = create_engine(store_url)
     with engine.connect() as conn:
-        rows = conn.execute(select(Trial.status, Trial.fitness, Trial.score, Trial.error, Trial.attempt)).all()
+        rows = conn.execute(
+            select(Trial.status, Trial.fitness, Trial.score, Trial.error, Trial.attempt, Trial.metrics)
+        ).all()
         fitness = conn.execute(select(Individual.fitness)).scalars().all()
     engine.dispose()
     diverged = [r for r in rows if r.status == "diverged"]
     assert 0 < len(diverged) < len(rows)
     failure = get_task("bench.sphere").failure_score
     assert all(r.fitness is None and r.score == failure and r.error and r.attempt == 0 for r in diverged)
+    assert all(r.metrics == {"value": None} for r in diverged)  # NaN is not JSON: stored as null
     assert all(f is not None and f == f for f in fitness)  # aggregated, never NaN
 
 

@@ -120,8 +120,8 @@ def test_the_supervisor_stands_a_fallen_robot_up_between_its_feet() -> None:
 
 
 def test_falling_forward_gains_no_ground() -> None:
-    """A uniformly drawn gait that walks backwards but falls forward once reached the beacon in 50 s (28 falls)
-    when the supervisor stood it up at its torso; stood up between its feet it gets nowhere."""
+    """A uniformly drawn gait that walks backwards but keeps falling forward: stood up at its torso it covered
+    83 % of the path in 50 s (26 falls; unrounded, it reached the beacon); stood up between its feet, 14 %."""
     backwards = {
         "frequency": 0.8359, "shift_constant": 0.2542, "shift_forward_gain": 0.7638,
         "shift_strafe_gain": 0.2551, "load_phase": 1.5368, "short_phase": 0.6293, "short_constant": 0.2606,

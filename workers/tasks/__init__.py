@@ -82,7 +82,8 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
     frames per simulated second; the outcome is the same with or without it.
 
     A non-finite fitness is reported as ``diverged``: MuJoCo resets a diverged state silently, so a task's
-    own checks and this one make sure such a trial can never carry a finite-looking score.
+    own checks and this one make sure such a trial can never carry a finite-looking score. Its non-finite
+    metrics become None, so that every outcome is plain JSON.
     """
     start = time.perf_counter()
     timeout = spec.limits.get("timeout_s")
@@ -112,7 +113,8 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
         return TrialOutcome(
             trial_id=spec.trial_id,
             status="diverged",
-            metrics=result.metrics,
+            # NaN and infinity are not JSON: they are reported as null, the same on every store.
+            metrics={k: v if not isinstance(v, float) or math.isfinite(v) else None for k, v in result.metrics.items()},
             sim_seconds=result.sim_seconds,
             wall_seconds=wall,
             error="non-finite fitness or metric",

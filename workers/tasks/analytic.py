@@ -50,6 +50,24 @@ class AnalyticTask(Task):
     def value(self, x: np.ndarray) -> float:
         raise NotImplementedError
 
+    report_fields = {"value": "the measured value of the function (lower is better)"}
+
+    def score_report(
+        self, report: dict[str, Any], *, options: dict[str, Any], world: dict[str, Any]
+    ) -> Evaluation:
+        """A report of the measured function value: lets the external executor be tested without a robot."""
+        unknown = sorted(set(report) - set(self.report_fields))
+        if unknown:
+            raise TaskOptionError(unknown[0], f"not a measurement of {self.name} (known: value)")
+        value = report.get("value")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise TaskOptionError("value", f"expected a finite number, got {value!r}")
+        return Evaluation(
+            fitness=-float(value),
+            success=bool(value < options.get("success_below", 1.0e-3)),
+            metrics={"value": float(value)},
+        )
+
     def evaluate(
         self,
         params: dict[str, float],

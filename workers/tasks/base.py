@@ -97,6 +97,20 @@ class Task(abc.ABC):
         """
         raise NotObservableError(f"task {self.name} has no simulated rollout to show")
 
+    #: What a robot-side report of this task measures (name -> meaning), for the ``external`` executor; empty
+    #: for a task that cannot be run outside simulation.
+    report_fields: dict[str, str] = {}
+
+    def score_report(
+        self, report: dict[str, Any], *, options: dict[str, Any], world: dict[str, Any]
+    ) -> Evaluation:
+        """Score an outcome measured on a real robot (``campaign trials report``) as ``evaluate`` would.
+
+        ``report`` holds the ``report_fields`` as given by the operator; a missing, unknown or impossible
+        value raises TaskOptionError naming the field (negative time, progress outside [0, 1], ...).
+        """
+        raise TaskOptionError("report", f"task {self.name} cannot be run on a real robot")
+
     @property
     def observable(self) -> bool:
         """Whether ``observe`` is implemented (a physics task) rather than the raising default."""
