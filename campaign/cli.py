@@ -7,6 +7,7 @@ changed spec, bad report); 3 store error; 4 store schema behind (the message pri
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -62,7 +63,9 @@ def start(
     file: Annotated[Path, typer.Argument(help="campaign file (TOML)")],
     store: StoreOption = None,
     name: Annotated[str | None, typer.Option(help="store under this name instead of [campaign] name")] = None,
-    executor: Annotated[str | None, typer.Option(help="ray or inline [default: the file's, else ray]")] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="ray, inline or external [default: the file's, else ray]")
+    ] = None,
     workers: Annotated[int | None, typer.Option(help="Ray workers to start [default: one per CPU]")] = None,
     ray_address: Annotated[
         str | None, typer.Option("--ray-address", envvar="RAY_ADDRESS", help="join this Ray cluster")
@@ -101,7 +104,29 @@ def resume(
         raise _fail(exc) from None
 
 
-def make_executor(kind: str, spec: spec_module.CampaignSpec, workers: int | None, address: str | None, verbose: bool):  # type: ignore[no-untyped-def]
+def make_executor(  # type: ignore[no-untyped-def]
+    kind: str,
+    spec: spec_module.CampaignSpec,
+    workers: int | None,
+    address: str | None,
+    verbose: bool,
+    store: Store | None = None,
+    progress=None,  # noqa: ANN001
+):
+    if kind == "external":
+        from campaign.executors.external import ExternalExecutor
+
+        if store is None:
+            raise UsageError("the external executor needs the store")
+
+        def waiting(done: int, claimed: int, total: int) -> None:
+            if progress is not None:
+                progress.message(
+                    f"{done}/{total} trials reported, {claimed} claimed, {total - done - claimed} waiting for a "
+                    "robot (campaign trials next NAME)"
+                )
+
+        return ExternalExecutor(store, on_wait=waiting)
     if kind == "inline":
         from campaign.executors.inline import InlineExecutor
 
@@ -117,7 +142,7 @@ def make_executor(kind: str, spec: spec_module.CampaignSpec, workers: int | None
             batch_size=spec.execution.batch_size,
             verbose=verbose,
         )
-    raise UsageError(f"--executor: unknown executor {kind!r}; known: inline, ray")
+    raise UsageError(f"--executor: unknown executor {kind!r}; known: external, inline, ray")
 
 
 def _run(
@@ -139,7 +164,7 @@ def _run(
     try:
         with make_progress(out, spec) as progress:
             progress.message(f"campaign {spec.name}: store {resolve_url(store_url)}, executor {kind}")
-            with make_executor(kind, spec, workers, address, verbose) as executor:
+            with make_executor(kind, spec, workers, address, verbose, store, progress) as executor:
                 runner = CampaignRunner(store, spec, executor, progress=progress, stop_flag=flag)
                 result = runner.run()
     except Interrupted as stop:
@@ -327,6 +352,118 @@ def validate(file: Annotated[Path, typer.Argument(help="campaign file (TOML)")])
         f"{file}: ok: campaign {spec.name}, task {spec.task} ({spec.space.dim} searched parameters), "
         f"strategy {spec.strategy_kind}, {spec.evaluation.repeats} repeat(s) by {spec.evaluation.aggregate}"
     )
+
+
+# --- real-robot trials and lineage ----------------------------------------------------------------
+
+trials_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Trials run on a real robot.")
+app.add_typer(trials_app, name="trials")
+
+RobotOption = Annotated[
+    str | None, typer.Option("--robot", help="who runs the trial [default: this host's name]")
+]
+
+
+@trials_app.command("next")
+def trials_next(
+    name: Annotated[str, typer.Argument(help="campaign name")],
+    store: StoreOption = None,
+    robot: RobotOption = None,
+    lease_s: Annotated[float, typer.Option("--lease-s", help="how long the claim holds")] = 900.0,
+    as_json: Annotated[bool, typer.Option("--json", help="print the claim as JSON (null if none)")] = False,
+) -> None:
+    """Claim the next trial of an external campaign: its id, seed and parameters."""
+    from campaign.robot import claim_next
+
+    try:
+        st = open_store(store, create=False)
+        claim = claim_next(st, name, robot, lease_s)
+        if as_json:
+            print(json.dumps(claim.to_json() if claim else None, sort_keys=True))
+            return
+        if claim is None:
+            out.print(f"campaign {name}: no trial waiting to be claimed")
+            return
+        out.print(
+            f"trial {claim.trial_id} (generation {claim.generation}, member {claim.member}, repeat "
+            f"{claim.repeat}, attempt {claim.attempt}) claimed by {claim.robot} until {claim.lease_expires_at}"
+        )
+        out.print(f"seed = {claim.seed}")
+        for key, value in claim.params.items():
+            out.print(f"{key} = {value!r}")
+        fields = ", ".join(claim.report_fields) or "none"
+        out.print(f"report with: campaign trials report {claim.trial_id} (measurements: {fields})")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@trials_app.command("report")
+def trials_report(
+    trial_id: Annotated[int, typer.Argument(help="the claimed trial's id")],
+    store: StoreOption = None,
+    robot: RobotOption = None,
+    progress: Annotated[float | None, typer.Option(help="fraction of the path covered, 0..1")] = None,
+    distance: Annotated[float | None, typer.Option(help="distance covered along the path, m")] = None,
+    elapsed: Annotated[float | None, typer.Option(help="trial time in seconds, get-ups included")] = None,
+    reached: Annotated[bool | None, typer.Option("--reached/--not-reached", help="target reached in time")] = None,
+    falls: Annotated[int | None, typer.Option(help="number of falls")] = None,
+    forward_speed: Annotated[float | None, typer.Option(help="forward speed on the straight part, m/s")] = None,
+    field: Annotated[
+        list[str] | None, typer.Option("--field", help="any other measurement as KEY=VALUE (JSON value)")
+    ] = None,
+    abort: Annotated[str | None, typer.Option(help="the trial could not be run: why")] = None,
+) -> None:
+    """Record the measured outcome of a claimed trial (or --abort REASON)."""
+    from campaign.robot import report
+
+    try:
+        measurements: dict[str, object] = {
+            key: value
+            for key, value in (
+                ("progress", progress), ("distance_m", distance), ("elapsed_s", elapsed), ("reached", reached),
+                ("falls", falls), ("forward_speed", forward_speed),
+            )
+            if value is not None
+        }
+        for item in field or []:
+            key, sep, raw = item.partition("=")
+            if not sep or not key:
+                raise UsageError(f"--field: expected KEY=VALUE, got {item!r}")
+            try:
+                measurements[key] = json.loads(raw)
+            except json.JSONDecodeError:
+                measurements[key] = raw
+        st = open_store(store, create=False)
+        if abort is not None and measurements:
+            raise UsageError("--abort: give either measurements or --abort, not both")
+        result = report(st, trial_id, None if abort is not None else measurements, robot=robot, abort=abort)
+        verb = "was already recorded" if result.repeated else "recorded"
+        out.print(f"trial {trial_id} {verb}: {result.status}, fitness {_fmt(result.fitness)}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def lineage(name: Annotated[str, typer.Argument()], store: StoreOption = None) -> None:
+    """The chain of campaigns that led to this one, each with its best fitness."""
+    try:
+        st = open_store(store, create=False)
+        chain = [repo.require_campaign(st, name)]
+        while chain[-1].parent_id is not None and len(chain) < 1000:
+            chain.append(repo.get_campaign_by_id(st, chain[-1].parent_id))
+        table = Table()
+        for column in ("stage", "campaign", "task", "status", "best", "seeded from"):
+            table.add_column(column)
+        for stage, info in enumerate(reversed(chain)):
+            seeded = "-"
+            if info.seeded_from_individual_id is not None:
+                ind = repo.get_individual(st, info.seeded_from_individual_id)
+                if ind is not None:
+                    seeded = f"individual {ind.id} (generation {ind.generation}, fitness {_fmt(ind.fitness)})"
+            table.add_row(str(stage), info.name, info.task, info.status, _fmt(info.best_fitness), seeded)
+        out.print(table)
+    except CampaignError as exc:
+        raise _fail(exc) from None
 
 
 @db_app.command("upgrade")

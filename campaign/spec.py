@@ -68,7 +68,7 @@ class StopSection(_Section):
 
 
 class ExecutionSection(_Section):
-    executor: Literal["ray", "inline"] = "ray"
+    executor: Literal["ray", "inline", "external"] = "ray"
     workers: int | None = Field(default=None, ge=1, le=4096)
     retries: int = Field(default=3, ge=0, le=100)
     timeout_s: float | None = Field(default=None, gt=0)

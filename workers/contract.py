@@ -11,8 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-#: Terminal statuses a worker may report. ``ok`` is the only one whose fitness is the task's own.
-OUTCOME_STATUSES = ("ok", "failed", "diverged", "timeout")
+#: Terminal statuses of a trial (``aborted``: an operator gave up on a real-robot trial). Only ``ok`` carries
+#: the task's own fitness.
+OUTCOME_STATUSES = ("ok", "failed", "diverged", "timeout", "aborted")
 
 
 @dataclass(frozen=True)
