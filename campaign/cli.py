@@ -491,6 +491,23 @@ def db_current(store: StoreOption = None) -> None:
         raise _fail(exc) from None
 
 
+@app.command("import")
+def import_(
+    folder: Annotated[Path, typer.Argument(help="an export folder (campaign export ... --out DIR gives DIR/NAME)")],
+    store: StoreOption = None,
+    name: Annotated[str | None, typer.Option(help="store under this name instead of the exported one")] = None,
+) -> None:
+    """Read a campaign export (CSV or Parquet) into the store, in one transaction; ids are reassigned."""
+    from campaign.importer import import_campaign
+
+    try:
+        done = import_campaign(store, folder, name)
+        rows = ", ".join(f"{n} {table}" for table, n in done.rows.items())
+        out.print(f"imported {done.name} into {resolve_url(store)}: {rows}")
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
 # --- seeing the results (plots, replays, reports) ---
 
 #: Exit code of ``campaign replay`` when a replay does not reproduce its stored outcome bit for bit.

@@ -96,7 +96,12 @@ def import_campaign(store_or_url: Store | str | None, folder: str | Path, name: 
                 raise UsageError(
                     f"a campaign named {new_name!r} already exists in the store; import it with --name NEW"
                 )
-            return _write(session, folder, tables, new_name)
+            try:
+                return _write(session, folder, tables, new_name)
+            except KeyError as exc:  # rolled back with the transaction: nothing was written
+                raise UsageError(
+                    f"{folder}: inconsistent export: a row refers to {exc.args[0]!r}, which the export lacks"
+                ) from None
     finally:
         if store is not store_or_url:
             store.dispose()

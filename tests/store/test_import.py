@@ -199,7 +199,7 @@ def test_a_failed_import_writes_nothing(finished, sqlite_url: str, tmp_path: Pat
     cells = trials[-1].split(",")
     cells[header.index("individual_id")] = "999999"  # a trial of no exported individual
     (broken / "trials.csv").write_text("\n".join([*trials[:-1], ",".join(cells)]) + "\n")
-    with pytest.raises(KeyError):
+    with pytest.raises(UsageError, match="inconsistent export"):
         import_campaign(sqlite_url, broken)
     store = open_store(sqlite_url)
     with store.read() as session:
