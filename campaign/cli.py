@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import sys
 from pathlib import Path
@@ -111,7 +110,7 @@ def make_executor(  # type: ignore[no-untyped-def]
     address: str | None,
     verbose: bool,
     store: Store | None = None,
-    progress=None,  # noqa: ANN001
+    progress=None,
 ):
     if kind == "external":
         from campaign.executors.external import ExternalExecutor

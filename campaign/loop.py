@@ -365,7 +365,5 @@ class CampaignRunner:
 
 
 def _quietly(action: Callable[[], None]) -> None:
-    try:
+    with contextlib.suppress(Exception):  # best effort while another error propagates
         action()
-    except Exception:  # noqa: BLE001 - best effort while another error propagates
-        pass

@@ -40,7 +40,7 @@ def resolve_url(url: str | None) -> str:
 def sqlite_path(url: str) -> Path | None:
     """The file behind a SQLite URL, or None for other backends and in-memory databases."""
     parsed = make_url(url)
-    if not parsed.get_backend_name() == "sqlite":
+    if parsed.get_backend_name() != "sqlite":
         return None
     if not parsed.database or parsed.database == ":memory:":
         return None
@@ -63,16 +63,14 @@ class Store:
     @contextmanager
     def session(self) -> Iterator[Session]:
         """Commit on success, roll back on any error, and turn database errors into StoreError."""
-        with _mapped_errors(self.url):
-            with self._sessions.begin() as session:
-                yield session
+        with _mapped_errors(self.url), self._sessions.begin() as session:
+            yield session
 
     @contextmanager
     def read(self) -> Iterator[Session]:
-        with _mapped_errors(self.url):
-            with self._read_sessions() as session:
-                yield session
-                session.rollback()
+        with _mapped_errors(self.url), self._read_sessions() as session:
+            yield session
+            session.rollback()
 
     def dispose(self) -> None:
         self.engine.dispose()

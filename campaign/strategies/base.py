@@ -186,6 +186,16 @@ def finite_stand_ins(fitness: Sequence[float | None]) -> list[float]:
     return [float(f) if is_usable(f) else stand_in for f in fitness]
 
 
+def expect_state(state: dict[str, Any], kind: str, *, pending: bool) -> None:
+    """StrategyError unless ``state`` is a ``kind`` state that is (``pending``) or is not waiting for tell."""
+    if state.get("kind") != kind:
+        raise StrategyError(f"not a {kind} state (kind {state.get('kind')!r})")
+    if pending and state["pending"] is None:
+        raise StrategyError("tell without a pending ask")
+    if not pending and state["pending"] is not None:
+        raise StrategyError("ask while the previous generation still waits for tell")
+
+
 def check_fitness(fitness: Sequence[Any], expected: int) -> list[float | None]:
     """The fitness list ``tell`` received, as floats (None stays None); StrategyError on a wrong length."""
     if len(fitness) != expected:

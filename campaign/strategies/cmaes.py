@@ -55,6 +55,7 @@ from campaign.strategies.base import (
     StrategyError,
     StrategySettings,
     check_fitness,
+    expect_state,
     finite_stand_ins,
     setting_error,
 )
@@ -305,9 +306,4 @@ def _plain(value: Any) -> Any:
 
 
 def _expect(state: dict[str, Any], *, pending: bool) -> None:
-    if state.get("kind") != CMAES.kind:
-        raise StrategyError(f"not a cmaes state (kind {state.get('kind')!r})")
-    if pending and state["pending"] is None:
-        raise StrategyError("tell without a pending ask")
-    if not pending and state["pending"] is not None:
-        raise StrategyError("ask while the previous generation still waits for tell")
+    expect_state(state, CMAES.kind, pending=pending)

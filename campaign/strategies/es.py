@@ -36,6 +36,7 @@ from campaign.strategies.base import (
     StrategySettings,
     best_first,
     check_fitness,
+    expect_state,
     is_usable,
     setting_error,
 )
@@ -218,9 +219,4 @@ def rng_from_json(data: dict[str, Any]) -> np.random.Generator:
 
 
 def _expect(state: dict[str, Any], *, pending: bool) -> None:
-    if state.get("kind") != EvolutionStrategy.kind:
-        raise StrategyError(f"not an es state (kind {state.get('kind')!r})")
-    if pending and state["pending"] is None:
-        raise StrategyError("tell without a pending ask")
-    if not pending and state["pending"] is not None:
-        raise StrategyError("ask while the previous generation still waits for tell")
+    expect_state(state, EvolutionStrategy.kind, pending=pending)

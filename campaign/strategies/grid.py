@@ -31,6 +31,7 @@ from campaign.strategies.base import (
     StrategySettings,
     best_first,
     check_fitness,
+    expect_state,
     is_usable,
     setting_error,
     setting_errors,
@@ -243,9 +244,4 @@ def fixed_problems(space: Space, fixed: dict[str, Any], where: list[str | int]) 
 
 
 def _expect(state: dict[str, Any], *, pending: bool) -> None:
-    if state.get("kind") != Grid.kind:
-        raise StrategyError(f"not a grid state (kind {state.get('kind')!r})")
-    if pending and state["pending"] is None:
-        raise StrategyError("tell without a pending ask")
-    if not pending and state["pending"] is not None:
-        raise StrategyError("ask while the previous generation still waits for tell")
+    expect_state(state, Grid.kind, pending=pending)

@@ -31,6 +31,7 @@ from campaign.strategies.base import (
     StrategySettings,
     best_first,
     check_fitness,
+    expect_state,
     is_usable,
     setting_error,
     setting_errors,
@@ -205,9 +206,4 @@ def centred_axis(center: float, width: float, count: int, bound: Any) -> list[fl
 
 
 def _expect(state: dict[str, Any], *, pending: bool) -> None:
-    if state.get("kind") != Staged.kind:
-        raise StrategyError(f"not a staged state (kind {state.get('kind')!r})")
-    if pending and state["pending"] is None:
-        raise StrategyError("tell without a pending ask")
-    if not pending and state["pending"] is not None:
-        raise StrategyError("ask while the previous generation still waits for tell")
+    expect_state(state, Staged.kind, pending=pending)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from sqlalchemy import create_engine, select
 
 from campaign import spec as spec_module
@@ -62,7 +64,7 @@ def test_diverged_trials_are_recorded_and_the_campaign_goes_on(store_url: str) -
     failure = get_task("bench.sphere").failure_score
     assert all(r.fitness is None and r.score == failure and r.error and r.attempt == 0 for r in diverged)
     assert all(r.metrics == {"value": None} for r in diverged)  # NaN is not JSON: stored as null
-    assert all(f is not None and f == f for f in fitness)  # aggregated, never NaN
+    assert all(f is not None and math.isfinite(f) for f in fitness)  # aggregated, never NaN
 
 
 def test_fine_tuning_starts_around_the_parents_best_and_records_lineage(sqlite_url: str) -> None:

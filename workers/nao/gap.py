@@ -234,7 +234,11 @@ def draw(world: dict[str, Any], seed: int, n_bodies: int, n_motors: int) -> Pert
     latency = int(world["latency_steps"]) + min(
         int(world["latency_spread_steps"]), int(u_latency * (int(world["latency_spread_steps"]) + 1))
     )
-    bias = float(_symmetric(u_bias, world["perception_bearing_bias"])) if world["perception_bearing_bias"] else 0.0
+    bias = (
+        float(_symmetric(u_bias, world["perception_bearing_bias"]))
+        if world["perception_bearing_bias"]
+        else 0.0
+    )
     return Perturbation(
         floor_friction=friction,
         floor_solref=(timeconst, float(world["floor_dampratio"])),

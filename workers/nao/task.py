@@ -5,7 +5,16 @@ ends when the robot's true position enters the 1 m circle around B (a 2.5 m path
 The walk (Eqs. 1-19, ``walk.py``) runs at the motion rate, the behaviour (``behaviour.py``) at the cognition
 rate. In the simulation world a supervisor puts a fallen robot back upright where it fell (between its feet,
 so that falling forward gains no ground) and the clock runs on, as in the paper; ``getup_time_s`` adds the
-real robot's get-up time to every fall instead. With ``end_on_arrival = false`` the rollout goes on to the
+real robot's get-up time to every fall instead.
+
+The real-world rule (``getup_time_s > 0``, seed 000's real-robot experiment: no supervisor, the robot's own
+get-up motion, its duration a punishment): the get-up motion itself is not simulated. The robot is stood up
+in its halt pose where its feet were (where a Nao's get-up ends: it rolls onto its front, pushes itself up
+over its feet and stands), optionally with a heading error (``getup_yaw_noise``), the walk and the command
+ramp restart, and ``getup_time_s`` is added to the trial clock, not to the physics time (``sim_seconds``).
+The time limit and Eq. 20 use the trial clock, so every fall costs progress per second as on the robot, and a
+fall that runs the clock past the time limit ends the trial. The reality-gap world (``workers/nao/gap.py``:
+floor, masses, motors, latency, perception, all drawn per trial from its seed) uses this rule. With ``end_on_arrival = false`` the rollout goes on to the
 time limit (the behaviour stops, turns and walks back), scored on the first arrival all the same: the
 benchmark uses it for a full 60 s trial.
 
@@ -18,11 +27,12 @@ from __future__ import annotations
 import math
 import random
 import time
+from collections import deque
 from typing import Any, ClassVar
 
 import mujoco
 
-from models import model_path
+from workers.nao import gap
 from workers.nao.behaviour import BeaconBehaviour, BeaconPerception, BehaviourSettings, CommandRamp, State
 from workers.nao.walk import ACTUATOR_NAMES, WalkEngine, WalkParameters, halt_pose
 from workers.physics import check_health, warning_counts
@@ -87,10 +97,12 @@ class BeaconWalkTask(Task):
         # 0: the simulation's supervisor puts the robot back up at once; > 0: a get-up motion's duration
         # (the "real" world), added to the trial clock for every fall.
         "getup_time_s": 0.0,
+        # The reality-gap world (workers/nao/gap.py); every default is the training world.
+        **gap.GAP_DEFAULTS,
     }
 
     def __init__(self) -> None:
-        self._models: dict[tuple[tuple[str, Any], ...], mujoco.MjModel] = {}
+        self._factory = gap.ModelFactory()
 
     def resolve_options(self, options: dict[str, Any]) -> dict[str, Any]:
         resolved = super().resolve_options(options)
@@ -106,7 +118,19 @@ class BeaconWalkTask(Task):
             raise TaskOptionError("world.floor_friction", "must be positive")
         if resolved["getup_time_s"] < 0:
             raise TaskOptionError("world.getup_time_s", "must not be negative")
-        return resolved
+        gap.validate(resolved)
+        # The gap settings at their defaults are left out, so that the resolved world of every campaign written
+        # before the reality-gap world existed (and so its stored spec hash) is unchanged; ``_full_world`` puts
+        # them back for the trial.
+        return {
+            key: value
+            for key, value in resolved.items()
+            if key not in gap.GAP_DEFAULTS or value != gap.GAP_DEFAULTS[key]
+        }
+
+    def _full_world(self, world: dict[str, Any]) -> dict[str, Any]:
+        """Every world setting, defaults included, of a world given as a campaign file gives it."""
+        return {**self.world_defaults, **self.resolve_world(world)}
 
     def parameters(self, options: dict[str, Any]) -> tuple[Parameter, ...]:
         return PARAMETERS
@@ -114,15 +138,28 @@ class BeaconWalkTask(Task):
     def base_parameters(self) -> dict[str, float]:
         return {p.name: p.base for p in PARAMETERS}
 
-    def model(self, world: dict[str, Any]) -> mujoco.MjModel:
-        """The compiled model for this world, cached per process."""
-        key = tuple(sorted(world.items()))
-        model = self._models.get(key)
-        if model is None:
-            model = mujoco.MjModel.from_xml_path(str(model_path("nao/nao.xml")))
-            model.geom_friction[model.geom("floor").id, 0] = float(world["floor_friction"])
-            self._models[key] = model
-        return model
+    def perturbation(self, world: dict[str, Any], seed: int) -> gap.Perturbation:
+        """The reality-gap perturbation of the trial with this seed in this world."""
+        full = self._full_world(world)
+        return gap.draw(full, seed, self._factory.n_bodies, self._factory.n_motors)
+
+    def model(self, world: dict[str, Any], seed: int = 0) -> mujoco.MjModel:
+        """The compiled model of this world for the trial with this seed, cached per process.
+
+        A world at its defaults gives models/nao/nao.xml unedited; a world without per-trial spreads gives
+        the same model for every seed.
+        """
+        return self._factory.model(self.perturbation(world, seed))
+
+    def _trial(
+        self, params: dict[str, float], seed: int, options: dict[str, Any], world: dict[str, Any]
+    ) -> BeaconTrial:
+        options = self.resolve_options(options)
+        world = self._full_world(world)
+        perturbation = self.perturbation(world, seed)
+        model = self._factory.model(perturbation)
+        walk = WalkParameters.from_mapping(params)
+        return BeaconTrial(model, walk, seed, options, world, perturbation=perturbation)
 
     def evaluate(
         self,
@@ -133,10 +170,7 @@ class BeaconWalkTask(Task):
         world: dict[str, Any],
         deadline: float | None,
     ) -> Evaluation:
-        options = self.resolve_options(options)
-        world = self.resolve_world(world)
-        trial = BeaconTrial(self.model(world), WalkParameters.from_mapping(params), seed, options, world)
-        return trial.run(deadline)
+        return self._trial(params, seed, options, world).run(deadline)
 
     def observe(
         self,
@@ -150,10 +184,7 @@ class BeaconWalkTask(Task):
         fps: float = 25.0,
     ) -> Evaluation:
         """``evaluate``, showing ``observer`` the physics at ``fps`` frames per simulated second."""
-        options = self.resolve_options(options)
-        world = self.resolve_world(world)
-        trial = BeaconTrial(self.model(world), WalkParameters.from_mapping(params), seed, options, world)
-        return trial.run(deadline, FrameClock(observer, fps))
+        return self._trial(params, seed, options, world).run(deadline, FrameClock(observer, fps))
 
 
 class BeaconTrial:
@@ -166,7 +197,9 @@ class BeaconTrial:
         seed: int,
         options: dict[str, Any],
         world: dict[str, Any],
+        perturbation: gap.Perturbation = gap.IDENTITY,
     ) -> None:
+        """``perturbation``: the trial's reality gap; its model part must already be in ``model``."""
         self.model = model
         self.data = mujoco.MjData(model)
         self.params = params
@@ -180,8 +213,14 @@ class BeaconTrial:
             distance_noise=float(options["distance_noise"]),
         )
         rng = random.Random(seed)
-        self.perception = BeaconPerception(self.settings, rng.getrandbits(32))
+        self.perception: BeaconPerception | gap.GapPerception = BeaconPerception(
+            self.settings, rng.getrandbits(32)
+        )
         self.start_yaw = rng.gauss(0.0, float(options["start_yaw_noise"]))
+        self.perturbation = perturbation
+        self.gap_rng = random.Random(perturbation.runtime_seed)
+        if perturbation.perception_changed:
+            self.perception = gap.GapPerception(self.perception, perturbation, self.gap_rng)
         self.engine = WalkEngine(params, MOTION_DT)
         self.behaviour = BeaconBehaviour(self.settings, target=1)
         self.ramp = CommandRamp(self.settings, MOTION_DT)
@@ -263,6 +302,11 @@ class BeaconTrial:
         torso = self._torso
         ticks_per_chunk = max(1, round(HEALTH_CHUNK_S / tick_dt))
         tick = 0
+        # Control latency: the targets reach the motors ``delay`` motion steps after the walk computed them;
+        # until then (start, after a get-up) the motors hold the halt pose.
+        delay = self.perturbation.latency_steps
+        pending: deque[list[float]] = deque([list(self.halt)] * delay)
+        yaw_noise = self.perturbation.getup_yaw_noise
         while elapsed < time_limit and not (success and end_on_arrival):
             x, y, yaw = self.pose()
             sighting = self.perception.see(x, y, yaw, BEACONS[self.behaviour.target])
@@ -273,7 +317,11 @@ class BeaconTrial:
             fell = False
             for _ in range(motion_per_tick):
                 v_fwd, v_strafe, v_turn = ramp_step(goal)
-                ctrl[:] = engine_step(v_fwd, v_strafe, v_turn)
+                if delay:
+                    pending.append(engine_step(v_fwd, v_strafe, v_turn))
+                    ctrl[:] = pending.popleft()
+                else:
+                    ctrl[:] = engine_step(v_fwd, v_strafe, v_turn)
                 mujoco.mj_step(m, d, substeps)
                 if observer is not None:
                     observer(m, d)
@@ -298,7 +346,11 @@ class BeaconTrial:
             if fell:
                 self.falls += 1
                 x, y, yaw = self.supervisor_pose()
+                if yaw_noise:
+                    yaw += self.gap_rng.gauss(0.0, yaw_noise)
                 self.place(x, y, yaw)
+                if delay:
+                    pending = deque([list(self.halt)] * delay)
                 self.engine.reset()
                 self.ramp.reset()
                 self.behaviour.fallen()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from workers.tasks.base import Evaluation, Parameter, Task, TaskOptionError, Tri
 
 class AnalyticTask(Task):
     failure_score = -1.0e6
-    option_defaults: dict[str, Any] = {
+    option_defaults: ClassVar[dict[str, Any]] = {
         "dimensions": 2,
         "noise": 0.0,
         "delay_s": 0.0,
@@ -50,7 +50,7 @@ class AnalyticTask(Task):
     def value(self, x: np.ndarray) -> float:
         raise NotImplementedError
 
-    report_fields = {"value": "the measured value of the function (lower is better)"}
+    report_fields: ClassVar[dict[str, str]] = {"value": "the measured value of the function (lower is better)"}
 
     def score_report(
         self, report: dict[str, Any], *, options: dict[str, Any], world: dict[str, Any]

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 #: Shown a rollout frame by frame: called with the task's (MjModel, MjData); it must change neither.
 Observer = Callable[[Any, Any], None]
@@ -59,9 +60,9 @@ class Task(abc.ABC):
     #: Score a failed, diverged or timed-out trial receives when repeats are aggregated.
     failure_score: float = 0.0
     #: Accepted options and their defaults; the campaign file's ``[task]`` table overrides them.
-    option_defaults: dict[str, Any] = {}
+    option_defaults: ClassVar[dict[str, Any]] = {}
     #: Accepted world settings and their defaults (``[task.world]``).
-    world_defaults: dict[str, Any] = {}
+    world_defaults: ClassVar[dict[str, Any]] = {}
 
     @abc.abstractmethod
     def parameters(self, options: dict[str, Any]) -> tuple[Parameter, ...]:
@@ -99,7 +100,7 @@ class Task(abc.ABC):
 
     #: What a robot-side report of this task measures (name -> meaning), for the ``external`` executor; empty
     #: for a task that cannot be run outside simulation.
-    report_fields: dict[str, str] = {}
+    report_fields: ClassVar[dict[str, str]] = {}
 
     def score_report(
         self, report: dict[str, Any], *, options: dict[str, Any], world: dict[str, Any]
@@ -139,7 +140,7 @@ def _resolve(defaults: dict[str, Any], given: dict[str, Any], prefix: str) -> di
                 raise TaskOptionError(prefix + key, f"expected a number, got {value!r}")
             if isinstance(default, int) and not isinstance(value, int):
                 raise TaskOptionError(prefix + key, f"expected an integer, got {value!r}")
-            if value != value or value in (float("inf"), float("-inf")):
+            if not math.isfinite(value):
                 raise TaskOptionError(prefix + key, f"expected a finite number, got {value!r}")
             value = type(default)(value)
         elif isinstance(default, str) and not isinstance(value, str):
