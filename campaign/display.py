@@ -37,6 +37,7 @@ class _Tally:
         self.total = 0
         self.done = 0
         self.failed = 0
+        self.running = 0
         self.recorded = 0
         #: The rate is measured from the first batch on, so starting the workers does not count.
         self._first: tuple[float, int] | None = None
@@ -83,7 +84,8 @@ class _Tally:
         mean = sum(self.gen_scores) / len(self.gen_scores) if self.gen_scores else None
         eta = self.eta_s()
         return (
-            f"generation {self.generation}{of}: trials {self.done}/{self.total}, failed {self.failed}, "
+            f"generation {self.generation}{of}: trials {self.done}/{self.total}, running {self.running}, "
+            f"failed {self.failed}, "
             f"best trial {_fmt(self.best)}, mean {_fmt(mean)}, {self.rate:.1f} trials/s"
             + (f", ETA {_duration(eta)}" if eta is not None else "")
         )
@@ -99,8 +101,9 @@ class PlainProgress:
         self.tally.begin(number, total, done)
         self.console.print(f"generation {number}: {total} trials, {done} already stored", markup=False, soft_wrap=True)
 
-    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+    def trials_recorded(self, outcomes: list[TrialOutcome], running: int = 0) -> None:
         self.tally.add(outcomes)
+        self.tally.running = running
         if time.monotonic() - self._last >= LOG_EVERY_S:
             self._last = time.monotonic()
             self.console.print(self.tally.line(), markup=False, soft_wrap=True)
@@ -130,14 +133,15 @@ class LiveProgress:
             total=total, completed=done, info="",
         )
 
-    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+    def trials_recorded(self, outcomes: list[TrialOutcome], running: int = 0) -> None:
         self.tally.add(outcomes)
+        self.tally.running = running
         t = self.tally
         mean = sum(t.gen_scores) / len(t.gen_scores) if t.gen_scores else None
         eta = t.eta_s()
         self.bar.update(
             self.task_id, completed=t.done,
-            info=f"failed {t.failed}  best {_fmt(t.best)}  mean {_fmt(mean)}  {t.rate:.1f}/s"
+            info=f"running {t.running}  failed {t.failed}  best {_fmt(t.best)}  mean {_fmt(mean)}  {t.rate:.1f}/s"
             + (f"  ETA {_duration(eta)}" if eta is not None else ""),
         )
 

@@ -41,7 +41,7 @@ class Progress(Protocol):
     """What the loop reports while it runs; the CLI draws it, tests may record it."""
 
     def generation_started(self, number: int, total: int, done: int) -> None: ...
-    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None: ...
+    def trials_recorded(self, outcomes: list[TrialOutcome], running: int = 0) -> None: ...
     def generation_closed(self, number: int, best: float | None, mean: float | None) -> None: ...
     def message(self, text: str) -> None: ...
 
@@ -50,7 +50,7 @@ class SilentProgress:
     def generation_started(self, number: int, total: int, done: int) -> None:
         pass
 
-    def trials_recorded(self, outcomes: list[TrialOutcome]) -> None:
+    def trials_recorded(self, outcomes: list[TrialOutcome], running: int = 0) -> None:
         pass
 
     def generation_closed(self, number: int, best: float | None, mean: float | None) -> None:
@@ -330,7 +330,7 @@ class CampaignRunner:
             self.store, lease, buffer, self.task.failure_score, during=lambda: self._hook("inside_outcome_commit")
         )
         self._hook("after_outcome_commit")
-        self.progress.trials_recorded(list(buffer))
+        self.progress.trials_recorded(list(buffer), running=self.executor.in_flight)
         buffer.clear()
 
     def _close(self, lease: Lease, number: int, generation_id: int, ask_state: dict[str, Any]) -> None:

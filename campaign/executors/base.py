@@ -31,6 +31,11 @@ class Executor(abc.ABC):
     @abc.abstractmethod
     def run(self, specs: Iterable[TrialSpec]) -> Iterator[TrialOutcome | Retry]: ...
 
+    @property
+    def in_flight(self) -> int:
+        """Trials handed to workers and not yet answered (for the live display)."""
+        return 0
+
     def cancel(self) -> None:
         """Stop dispatching new trials; the running ``run`` returns soon after."""
 
