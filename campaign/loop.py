@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from campaign import seeding
-from campaign.errors import UsageError
+from campaign import spec as spec_module
+from campaign.errors import SpecError, UsageError
 from campaign.executors.base import Executor, Retry
 from campaign.scoring import aggregate
 from campaign.spec import CampaignSpec, blocking_changes
@@ -109,7 +110,7 @@ def prepare_campaign(store: Store, spec: CampaignSpec) -> tuple[CampaignInfo, bo
     """Find the campaign the spec names (refusing changed specs) or create it; returns (info, resumed)."""
     info = repo.get_campaign(store, spec.name)
     if info is not None:
-        changes = blocking_changes(info.spec_json, spec.document)
+        changes = blocking_changes(_stored_document(info), spec.document)
         if changes:
             raise UsageError(
                 f"{spec.source}: campaign {spec.name!r} was created from a different file; changed keys: "
@@ -130,6 +131,18 @@ def prepare_campaign(store: Store, spec: CampaignSpec) -> tuple[CampaignInfo, bo
         versions=versions(), parent_id=parent_id, seeded_from_individual_id=seeded_from,
     )
     return info, False
+
+
+def _stored_document(info: CampaignInfo) -> dict[str, Any]:
+    """The stored campaign file, normalised by this version of the loader.
+
+    Comparing it, rather than the document stored at creation, with the new file means that a setting added
+    to the loader since (present at its default in both) is not taken for a change of the campaign.
+    """
+    try:
+        return spec_module.loads(info.spec_text, source=f"<stored spec of {info.name}>").with_name(info.name).document
+    except SpecError:
+        return info.spec_json
 
 
 class LeaseKeeper:
