@@ -160,3 +160,18 @@ def test_common_random_numbers_share_seeds_within_a_generation(sqlite_url: str) 
         by_key.setdefault((gen, rep), set()).add(seed)
     assert all(len(seeds) == 1 for seeds in by_key.values())
     assert len({next(iter(s)) for s in by_key.values()}) == len(by_key)
+
+
+def test_a_setting_added_to_the_loader_since_creation_is_not_a_change(sqlite_url: str) -> None:
+    """A store made before ``stop.min_improvement`` existed still resumes under the same file."""
+    from sqlalchemy import update
+
+    from campaign.store.models import Campaign
+
+    info = run(sqlite_url)
+    old = {**info.spec_json, "stop": {k: v for k, v in info.spec_json["stop"].items() if k != "min_improvement"}}
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(update(Campaign).where(Campaign.id == info.id).values(spec_json=old))
+    engine.dispose()
+    assert run(sqlite_url).status == "finished"
