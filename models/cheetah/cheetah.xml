@@ -31,16 +31,19 @@
     <site size="0.002" rgba="0.9 0.3 0.2 1"/>
     <equality solref="0.004 1" solimp="0.99 0.999 0.001"/>
     <default class="hip">
-      <!-- Webots Servo as the report used it: velocity = controlP (target - q) with controlP = 10 /s, force
-           limited to 0.95 N m; as a PD servo: kv = 1 N m s/rad (stiff velocity tracking), kp = controlP kv -->
-      <joint axis="0 -1 0" range="-1.6 1.6" damping="0.002" armature="1e-4"/>
-      <position kp="10" kv="1.0" ctrlrange="-1.6 1.6" forcerange="-0.95 0.95"/>
+      <!-- RC hip servo (models/cheetah/README.md, "Servos"): a DC motor behind a gearbox, stall torque 0.95 N m
+           (report 4.2) and no-load speed 5 rad/s [E]. Its back-EMF is the joint damping 0.95 / 5 = 0.19 N m s/rad,
+           its drive electronics a P law saturating at the stall torque, kp = 10 /s x 0.19 (Webots controlP 10):
+           the torque-speed line of a real servo, a 0.1 s lag, and an amplitude that saturates with frequency
+           (report Fig. 15 and section 7.5) -->
+      <joint axis="0 -1 0" range="-1.6 1.6" damping="0.19" armature="1e-4"/>
+      <position kp="1.9" kv="0" ctrlrange="-1.6 1.6" forcerange="-0.95 0.95"/>
     </default>
     <default class="knee">
-      <joint axis="0 1 0" range="0 1.2"/>
+      <joint axis="0 1 0" range="0 1.5"/>
     </default>
     <default class="ankle">
-      <joint axis="0 1 0" range="-1.2 0"/>
+      <joint axis="0 1 0" range="-1.5 0"/>
     </default>
     <default class="foot">
       <!-- the report's passive feet: "non-actuated servos" with spring, damping and stops [E] -->
@@ -52,10 +55,10 @@
     </default>
     <!-- leg springs (N/m) of the naive experiments; each world sets its own (workers/cheetah/model.py) -->
     <default class="fore">
-      <tendon stiffness="3000" damping="2"/>
+      <tendon stiffness="3000" damping="15"/>
     </default>
     <default class="hind">
-      <tendon stiffness="5000" damping="2"/>
+      <tendon stiffness="5000" damping="15"/>
     </default>
     <!-- Bowden cable: ctrl = commanded compression (m, <= 0); force = kp (ctrl - (L - L0)) - kv dL/dt clipped to
          [-95, 0] N (the servo's 0.95 N m on a 10 mm horn [E]), pull only. L0, the spring's relaxed length, goes
@@ -76,14 +79,20 @@
     <body name="torso" pos="0 0 0.1844">
       <freejoint name="root"/>
       <!-- body 0.235 m long [D]; 8 servos, frame and electronics, tethered [E] -->
-      <geom name="torso" type="box" size="0.1175 0.05 0.02" mass="0.85" rgba="0.2 0.45 0.8 1"/>
+      <geom name="torso" type="box" size="0.1175 0.05 0.02" mass="0.53" rgba="0.2 0.45 0.8 1"/>
+      <!-- each leg's hip and knee servos (2 x 40 g [E]) sit at its hip, low and outboard: the frame's mass
+           moves outwards and down, which raises roll and pitch inertia and lowers the centre of mass -->
+      <geom name="servos_LF" type="box" pos="0.09 0.056 -0.034575" size="0.02 0.01 0.015" mass="0.08" contype="0" rgba="0.1 0.1 0.1 1"/>
+      <geom name="servos_RF" type="box" pos="0.09 -0.056 -0.034575" size="0.02 0.01 0.015" mass="0.08" contype="0" rgba="0.1 0.1 0.1 1"/>
+      <geom name="servos_LH" type="box" pos="-0.09 0.056 -0.01" size="0.02 0.01 0.015" mass="0.08" contype="0" rgba="0.1 0.1 0.1 1"/>
+      <geom name="servos_RH" type="box" pos="-0.09 -0.056 -0.01" size="0.02 0.01 0.015" mass="0.08" contype="0" rgba="0.1 0.1 0.1 1"/>
       <!-- shoulder brackets lower the shorter forelegs so that the body stands level; massless visuals -->
-      <geom name="bracket_left" type="box" pos="0.09 0.0640 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
-      <geom name="bracket_right" type="box" pos="0.09 -0.0640 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
-      <body name="LF_thigh" pos="0.09 0.07 -0.044575">
+      <geom name="bracket_left" type="box" pos="0.09 0.0890 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
+      <geom name="bracket_right" type="box" pos="0.09 -0.0890 -0.0323" size="0.01 0.004 0.0123" contype="0" mass="0"/>
+      <body name="LF_thigh" pos="0.09 0.095 -0.044575">
         <joint name="LF_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
-        <site name="LF_spring_top" pos="0.011472 0 -0.016383"/>
+        <site name="LF_spring_top" pos="0.020075 0 -0.028671"/>
         <body name="LF_shank" pos="0.028679 0 -0.040958">
           <joint name="LF_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.028679 0 -0.040958" mass="0.015"/>
@@ -93,15 +102,15 @@
             <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.01"/>
             <body name="LF_foot" pos="0.028679 0 -0.040958">
               <joint name="LF_foot" class="foot"/>
-              <geom name="LF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+              <geom name="LF_foot" class="foot" fromto="0 -0.015 -0.008 0 0.015 -0.008" mass="0.004"/>
             </body>
           </body>
         </body>
       </body>
-      <body name="RF_thigh" pos="0.09 -0.07 -0.044575">
+      <body name="RF_thigh" pos="0.09 -0.095 -0.044575">
         <joint name="RF_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.015"/>
-        <site name="RF_spring_top" pos="0.011472 0 -0.016383"/>
+        <site name="RF_spring_top" pos="0.020075 0 -0.028671"/>
         <body name="RF_shank" pos="0.028679 0 -0.040958">
           <joint name="RF_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.028679 0 -0.040958" mass="0.015"/>
@@ -111,15 +120,15 @@
             <geom class="segment" fromto="0 0 0 0.028679 0 -0.040958" mass="0.01"/>
             <body name="RF_foot" pos="0.028679 0 -0.040958">
               <joint name="RF_foot" class="foot"/>
-              <geom name="RF_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+              <geom name="RF_foot" class="foot" fromto="0 -0.015 -0.008 0 0.015 -0.008" mass="0.004"/>
             </body>
           </body>
         </body>
       </body>
-      <body name="LH_thigh" pos="-0.09 0.07 -0.02">
+      <body name="LH_thigh" pos="-0.09 0.095 -0.02">
         <joint name="LH_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
-        <site name="LH_spring_top" pos="0.013766 0 -0.01966"/>
+        <site name="LH_spring_top" pos="0.024091 0 -0.034404"/>
         <body name="LH_shank" pos="0.034415 0 -0.049149">
           <joint name="LH_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
@@ -129,15 +138,15 @@
             <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.01"/>
             <body name="LH_foot" pos="0.034415 0 -0.049149">
               <joint name="LH_foot" class="foot"/>
-              <geom name="LH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+              <geom name="LH_foot" class="foot" fromto="0 -0.015 -0.008 0 0.015 -0.008" mass="0.004"/>
             </body>
           </body>
         </body>
       </body>
-      <body name="RH_thigh" pos="-0.09 -0.07 -0.02">
+      <body name="RH_thigh" pos="-0.09 -0.095 -0.02">
         <joint name="RH_hip" class="hip"/>
         <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.015"/>
-        <site name="RH_spring_top" pos="0.013766 0 -0.01966"/>
+        <site name="RH_spring_top" pos="0.024091 0 -0.034404"/>
         <body name="RH_shank" pos="0.034415 0 -0.049149">
           <joint name="RH_knee" class="knee"/>
           <geom class="segment" fromto="0 0 0 -0.034415 0 -0.049149" mass="0.015"/>
@@ -147,7 +156,7 @@
             <geom class="segment" fromto="0 0 0 0.034415 0 -0.049149" mass="0.01"/>
             <body name="RH_foot" pos="0.034415 0 -0.049149">
               <joint name="RH_foot" class="foot"/>
-              <geom name="RH_foot" class="foot" fromto="0 0 0 0 0 -0.008" mass="0.004"/>
+              <geom name="RH_foot" class="foot" fromto="0 -0.015 -0.008 0 0.015 -0.008" mass="0.004"/>
             </body>
           </body>
         </body>
