@@ -201,12 +201,15 @@ def _restore_signals(previous) -> None:  # type: ignore[no-untyped-def]
 
 def _print_summary(store: Store, info: repo.CampaignInfo) -> None:
     table = Table(title=f"{info.name} ({info.task}, {info.strategy})")
-    for column in ("generation", "best", "mean", "trials", "successes", "failed"):
+    for column in ("generation", "best", "mean", "best so far", "trials", "successes", "failed"):
         table.add_column(column, justify="right")
+    so_far: float | None = None
     for g in repo.generations(store, info.id):
+        if g.best_fitness is not None and (so_far is None or g.best_fitness > so_far):
+            so_far = g.best_fitness
         table.add_row(
-            str(g.number), _fmt(g.best_fitness), _fmt(g.mean_fitness), str(g.trials_done), str(g.successes),
-            str(g.failures),
+            str(g.number), _fmt(g.best_fitness), _fmt(g.mean_fitness), _fmt(so_far), str(g.trials_done),
+            str(g.successes), str(g.failures),
         )
     out.print(table)
     best = repo.best_individual(store, info.id)

@@ -127,3 +127,29 @@ def test_db_current_names_the_revision(started) -> None:  # type: ignore[no-unty
     _, url = started
     output = invoke("db", "current", "--store", url)
     assert "revision" in output and "none" not in output.split("code needs")[0]
+
+
+def test_show_equals_pandas_read_sql_on_the_documented_view(started) -> None:  # type: ignore[no-untyped-def]
+    import pandas as pd
+    from sqlalchemy import create_engine
+
+    _, url = started
+    shown = invoke("show", "cli", "--store", url)
+    rows = [
+        [cell.strip() for cell in line.strip("│").split("│")]
+        for line in shown.splitlines()
+        if line.startswith("│")
+    ]
+    engine = create_engine(url)
+    summary = pd.read_sql(
+        "SELECT * FROM generation_summary WHERE campaign = 'cli' ORDER BY generation", engine
+    )
+    engine.dispose()
+    assert len(rows) == len(summary) == 3
+    for row, (_, view) in zip(rows, summary.iterrows(), strict=True):
+        generation, best, mean, _so_far, trials, successes, failed = row
+        assert int(generation) == view["generation"]
+        assert best == f"{view['best_fitness']:.6g}" and mean == f"{view['mean_fitness']:.6g}"
+        assert (int(trials), int(successes), int(failed)) == (
+            view["trials_done"], view["successes"], view["failures"]
+        )
