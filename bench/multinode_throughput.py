@@ -50,7 +50,7 @@ def measure(nodes: int, cpus: int, trials: int, delay_s: float, busy: bool) -> t
             done = sum(1 for _ in executor.run(specs(trials, delay_s, busy)))
             seconds = time.perf_counter() - start
             assert done == trials
-        return trials / seconds, len(executor.worker_pids())
+        return trials / seconds, workers
     finally:
         if ray.is_initialized():
             ray.shutdown()

@@ -510,6 +510,28 @@ def import_(
         raise _fail(exc) from None
 
 
+@app.command("table")
+def table_command(
+    names: Annotated[list[str], typer.Argument(help="campaign names, one row each")],
+    store: StoreOption = None,
+    thresholds: Annotated[
+        str, typer.Option("--thresholds", help="comma-separated fitness thresholds (m/s for cheetah.run)")
+    ] = "0.09,0.12,0.15,0.18",
+) -> None:
+    """Seed 001's Table 3: configurations tested, maximum fitness, and how many beat each threshold."""
+    from campaign.table import parse_thresholds, render_table, table_rows
+
+    try:
+        try:
+            limits = parse_thresholds(thresholds)
+        except ValueError as exc:
+            raise UsageError(f"--thresholds: {exc}") from None
+        st = open_store(store, create=False)
+        out.print(render_table(table_rows(st, names, limits)))
+    except CampaignError as exc:
+        raise _fail(exc) from None
+
+
 # --- seeing the results (plots, replays, reports) ---
 
 #: Exit code of ``campaign replay`` when a replay does not reproduce its stored outcome bit for bit.

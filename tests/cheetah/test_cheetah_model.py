@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
@@ -25,6 +27,19 @@ def settle(model: mujoco.MjModel, seconds: float) -> mujoco.MjData:
     mujoco.mj_step(model, data, nstep=round(seconds / model.opt.timestep))
     check_health(data)
     return data
+
+
+def stiff_hips(model: mujoco.MjModel, kp: float = 20.0) -> mujoco.MjModel:
+    """A copy of ``model`` whose hip servos hold their position stiffly (kp in N m/rad, same torque limit).
+
+    The model's hip servos are deliberately compliant (P gain 1.9 N m/rad, back-EMF damping; README "Servos"):
+    a push of a fifth of the weight would turn the hips, and the legs' own tests below are about the springs
+    and the contacts, not the servos."""
+    stiff = copy.copy(model)
+    for act in indices(model).hip_ctrl:
+        stiff.actuator_gainprm[act, 0] = kp
+        stiff.actuator_biasprm[act, 1] = -kp
+    return stiff
 
 
 def upright(data: mujoco.MjData) -> float:
@@ -61,18 +76,22 @@ def test_it_stands_five_seconds_without_actuation(world: CheetahWorld) -> None:
     assert abs(data.qpos[0]) < 0.01 and abs(data.qpos[1]) < 0.01
     touching = {g for c in data.contact[: data.ncon] for g in (c.geom1, c.geom2)}
     assert set(idx.foot_geom) <= touching, "all four feet carry the body"
-    assert np.abs(data.qvel).max() < 1e-3, "at rest"
+    # at rest; the compliant hip servos (P gain 1.9 N m/rad) let the last sway die out more slowly than the
+    # stiff ones of the first model (< 1e-3 then)
+    assert np.abs(data.qvel).max() < 3e-3, "at rest"
     # the springs carry the weight: every leg is compressed a little, none is at its flexion stop
     compression = spring_compression(model, data)
     assert np.all(compression < -1e-4) and np.all(compression > -0.004)
 
 
 def test_a_leg_compresses_under_load_and_recovers() -> None:
-    model = load_model(NAIVE)
+    model = stiff_hips(load_model(NAIVE))
     data = settle(model, 1.0)
     unloaded = spring_compression(model, data).copy()
     torso = indices(model).torso_body
-    data.xfrc_applied[torso, 2] = -20.0  # twice the robot's weight, pushing down
+    # the robot's weight again, pushing down (two weights, as at first, drove the softer legs of the calibrated
+    # lever, README "Leg spring", to the knee stop)
+    data.xfrc_applied[torso, 2] = -10.0
     mujoco.mj_step(model, data, nstep=round(0.5 / model.opt.timestep))
     loaded = spring_compression(model, data).copy()
     idx = indices(model)
@@ -82,8 +101,8 @@ def test_a_leg_compresses_under_load_and_recovers() -> None:
     mujoco.mj_step(model, data, nstep=round(1.0 / model.opt.timestep))
     check_health(data)
     recovered = spring_compression(model, data)
-    # three times the load (weight + 2 weights) on linear springs: about three times the compression
-    assert np.all(loaded < 2.0 * unloaded) and np.all(loaded > 4.5 * unloaded), (loaded, unloaded)
+    # twice the load on (nearly) linear springs: about twice the compression
+    assert np.all(loaded < 1.5 * unloaded) and np.all(loaded > 3.0 * unloaded), (loaded, unloaded)
     assert np.allclose(recovered, unloaded, atol=2e-4), "and extends back by itself"
     assert np.allclose(ankle, -knee, atol=5e-3), "segment 3 stays parallel to segment 1 (pantograph)"
 
@@ -109,14 +128,17 @@ def test_the_cable_pulls_but_never_pushes() -> None:
 def test_loaded_feet_do_not_creep_below_the_friction_limit(world: CheetahWorld) -> None:
     """A forward push of a fifth of the normal load moves the feet by millimetres only (rolling and foot-spring
     deflection), as Coulomb friction would; MuJoCo's default contact settings let them creep centimetres."""
-    model = load_model(world)
-    data = settle(model, 0.5)
+    model = stiff_hips(load_model(world))
     feet = list(indices(model).foot_geom)
-    start = data.geom_xpos[feet, 0].copy()
     torso = indices(model).torso_body
-    data.xfrc_applied[torso, 0] = 6.0
-    data.xfrc_applied[torso, 2] = -20.0
-    mujoco.mj_step(model, data, nstep=round(0.3 / model.opt.timestep))
-    assert np.abs(data.geom_xpos[feet, 0] - start).max() < 0.004
+    moved = []
+    for push in (0.0, 4.0):  # the softer legs shift their feet as they compress: compare with no push
+        data = settle(model, 0.5)
+        start = data.geom_xpos[feet, 0].copy()
+        data.xfrc_applied[torso, 0] = push  # a fifth of the normal load (weight + one weight pushing down)
+        data.xfrc_applied[torso, 2] = -10.0
+        mujoco.mj_step(model, data, nstep=round(0.3 / model.opt.timestep))
+        moved.append(data.geom_xpos[feet, 0] - start)
+    assert np.abs(moved[1] - moved[0]).max() < 0.004
     mu = {float(c.friction[0]) for c in data.contact[: data.ncon]}
     assert mu == {INFINITE_FRICTION if world.infinite_friction else world.foot_friction}

@@ -1,0 +1,86 @@
+"""The Table-3 summary of seed report 001 (section 8.6): per campaign, the configurations tested, the maximum
+speed and how many configurations ran faster than each of a few speeds.
+
+Read from the store only. A configuration is one individual with a stored fitness (its repeats already
+aggregated); for ``cheetah.run`` the fitness is the forward speed in m/s, so the counts are those of the
+report's Table 3 (thresholds 0.09, 0.12, 0.15 and 0.18 m/s by default). Individuals of a generation that has
+not finished, and individuals without a fitness, are not counted; ``pending`` says how many there are, so a
+running campaign's row reads as partial.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from rich.table import Table
+
+from campaign.results import Results
+from campaign.store import repository as repo
+from campaign.store.engine import Store
+
+#: Table 3's speeds, m/s.
+DEFAULT_THRESHOLDS: tuple[float, ...] = (0.09, 0.12, 0.15, 0.18)
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One column of the report's Table 3 (printed here as a row)."""
+
+    campaign: str
+    status: str
+    tested: int
+    pending: int
+    max_fitness: float | None
+    #: (threshold, number of configurations with a fitness strictly above it), in threshold order
+    above: tuple[tuple[float, int], ...]
+
+
+def parse_thresholds(text: str) -> tuple[float, ...]:
+    """``"0.09,0.12"`` -> (0.09, 0.12); raises ValueError on an empty or non-numeric entry."""
+    values = tuple(float(part) for part in text.split(",") if part.strip())
+    if not values or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"expected comma-separated numbers, got {text!r}")
+    return values
+
+
+def table_rows(
+    store: Store, names: Sequence[str], thresholds: Sequence[float] = DEFAULT_THRESHOLDS
+) -> list[TableRow]:
+    """One ``TableRow`` per campaign name, in the order given (an unknown name raises UsageError)."""
+    infos = [repo.require_campaign(store, name) for name in names]
+    results = Results(store)
+    rows = []
+    for info in infos:
+        frame = results.individuals(info.name)
+        fitness = frame["fitness"].astype(float) if len(frame) else frame.get("fitness")
+        finite = fitness[fitness.notna()] if fitness is not None else []
+        tested = len(finite)
+        rows.append(
+            TableRow(
+                campaign=info.name,
+                status=str(info.status),
+                tested=tested,
+                pending=len(frame) - tested,
+                max_fitness=float(finite.max()) if tested else None,
+                above=tuple((float(t), int((finite > t).sum()) if tested else 0) for t in thresholds),
+            )
+        )
+    return rows
+
+
+def render_table(rows: Sequence[TableRow], unit: str = "m/s") -> Table:
+    """The rows as a rich table, one line per campaign; ``configs`` reads ``N+P?`` while P are pending."""
+    table = Table(title=f"seed 001 Table 3: fitness (forward speed, {unit}) per configuration")
+    table.add_column("campaign", no_wrap=True)
+    table.add_column("configs", justify="right")
+    table.add_column("max", justify="right")
+    thresholds = [t for t, _ in rows[0].above] if rows else []
+    for t in thresholds:
+        table.add_column(f"> {t:g}", justify="right")
+    for row in rows:
+        tested = f"{row.tested}" + (f"+{row.pending}?" if row.pending else "")
+        best = f"{row.max_fitness:.3f}" if row.max_fitness is not None else "-"
+        table.add_row(row.campaign, tested, best, *(str(n) for _, n in row.above))
+    return table
