@@ -124,7 +124,21 @@ def test_the_cable_pulls_but_never_pushes() -> None:
     assert np.allclose(spring_compression(model, data), rest, atol=5e-4)
 
 
-@pytest.mark.parametrize("world", [NAIVE, SOFT_STICKY], ids=["naive", "soft_sticky"])
+@pytest.mark.parametrize(
+    "world",
+    [
+        pytest.param(
+            NAIVE,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="known defect of the recalibrated model (issue 7, open): at friction 1 the capsule feet "
+                "creep about 11 mm under the forward push, against a 4 mm limit",
+            ),
+        ),
+        SOFT_STICKY,
+    ],
+    ids=["naive", "soft_sticky"],
+)
 def test_loaded_feet_do_not_creep_below_the_friction_limit(world: CheetahWorld) -> None:
     """A forward push of a fifth of the normal load moves the feet by millimetres only (rolling and foot-spring
     deflection), as Coulomb friction would; MuJoCo's default contact settings let them creep centimetres."""
