@@ -168,14 +168,7 @@ def main() -> None:
         f"{trials['sim_seconds'].sum() / 3600:.1f} h simulated"
     )
     print()
-    print("  generation   best    mean  successes/trials  best so far")
-    best_so_far = -math.inf
-    for _, g in generations.iterrows():
-        best_so_far = max(best_so_far, g["best_fitness"])
-        print(
-            f"  {int(g['generation']):10d} {g['best_fitness']:6.3f} {g['mean_fitness']:7.3f}"
-            f" {int(g['successes']):10d}/{int(g['trials_done'])} {best_so_far:12.3f}"
-        )
+    print_generations(generations)
     print()
     print("  overall best parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in ov["params"].items()))
     if args.check:
@@ -184,6 +177,19 @@ def main() -> None:
         print(
             f"  overall best re-run on {args.check} fresh seeds: {successes}/{args.check} reach the beacon "
             f"(fitness {shown})"
+        )
+
+
+
+def print_generations(generations: Any) -> None:
+    """One line per generation: best, mean, successes over trials, and the best so far."""
+    print("  generation   best    mean  successes/trials  best so far")
+    best_so_far = -math.inf
+    for _, g in generations.iterrows():
+        best_so_far = max(best_so_far, g["best_fitness"])
+        print(
+            f"  {int(g['generation']):10d} {g['best_fitness']:6.3f} {g['mean_fitness']:7.3f}"
+            f" {int(g['successes']):10d}/{int(g['trials_done'])} {best_so_far:12.3f}"
         )
 
 

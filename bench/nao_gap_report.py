@@ -23,7 +23,7 @@ import math
 import statistics
 from typing import Any
 
-from bench.nao_campaign_report import convergence, individual_figures
+from bench.nao_campaign_report import convergence, individual_figures, print_generations
 from campaign import results
 from campaign import spec as spec_module
 
@@ -159,14 +159,7 @@ def main() -> None:
         f" loss {parent_fitness - overall_fitness:+.3f} ({100 * (parent_fitness - overall_fitness) / parent_fitness:.1f} %)"
     )
     print()
-    print("  generation   best    mean  successes/trials  best so far")
-    best_so_far = -math.inf
-    for _, g in generations.iterrows():
-        best_so_far = max(best_so_far, g["best_fitness"])
-        print(
-            f"  {int(g['generation']):10d} {g['best_fitness']:6.3f} {g['mean_fitness']:7.3f}"
-            f" {int(g['successes']):10d}/{int(g['trials_done'])} {best_so_far:12.3f}"
-        )
+    print_generations(generations)
 
     if args.check:
         n = args.check
