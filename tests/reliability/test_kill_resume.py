@@ -140,3 +140,27 @@ def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot,
     check_store(store_url, total)
     assert ok_trials(store_url) == total
     assert snapshot(store_url) == reference(text)
+
+
+def test_a_second_coordinator_is_refused_then_takes_over_after_a_kill(sqlite_url: str, tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
+    """Two real coordinator processes on one campaign: exit 5 while the first lives, a clean takeover after."""
+    path = tmp_path / "slow.toml"
+    text = SPEC.replace("delay_s = 0.003", "delay_s = 0.02")
+    path.write_text(text)
+    first = subprocess.Popen(
+        [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", sqlite_url, "--executor", "inline"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 60
+    while ok_trials(sqlite_url) == 0 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    second = cli("start", str(path), "--store", sqlite_url, "--executor", "inline")
+    assert first.poll() is None, "the first coordinator ended before the second one tried"
+    assert second.returncode == 5, second.stderr
+    assert f":{first.pid} until" in second.stderr and "held by" in second.stderr
+    first.send_signal(signal.SIGKILL)
+    first.wait(timeout=30)
+    takeover = cli("start", str(path), "--store", sqlite_url, "--executor", "inline")
+    assert takeover.returncode == 0, takeover.stderr
+    check_store(sqlite_url)
+    assert snapshot(sqlite_url) == reference(text)
