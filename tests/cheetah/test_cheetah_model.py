@@ -124,24 +124,16 @@ def test_the_cable_pulls_but_never_pushes() -> None:
     assert np.allclose(spring_compression(model, data), rest, atol=5e-4)
 
 
-@pytest.mark.parametrize(
-    "world",
-    [
-        pytest.param(
-            NAIVE,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known defect of the recalibrated model (issue 7, open): at friction 1 the capsule feet "
-                "creep about 11 mm under the forward push, against a 4 mm limit",
-            ),
-        ),
-        SOFT_STICKY,
-    ],
-    ids=["naive", "soft_sticky"],
-)
+@pytest.mark.parametrize("world", [NAIVE, SOFT_STICKY], ids=["naive", "soft_sticky"])
 def test_loaded_feet_do_not_creep_below_the_friction_limit(world: CheetahWorld) -> None:
-    """A forward push of a fifth of the normal load moves the feet by millimetres only (rolling and foot-spring
-    deflection), as Coulomb friction would; MuJoCo's default contact settings let them creep centimetres."""
+    """A forward shear of a fifth of the normal load moves the feet by millimetres only (rolling and foot-spring
+    deflection), as Coulomb friction would; MuJoCo's default contact settings let them creep centimetres.
+
+    The push acts at ground level (the force at the torso's centre of mass plus the couple that moves its line
+    of action down to the floor). Pushed at the centre of mass, 0.18 m up, it pitches the body nose-down and
+    moves most of the normal load onto the compliant fore legs: the hind feet are left with |f_t| / f_n = 1.0,
+    at the Coulomb limit, and slide about 11 mm at friction 1, which is Coulomb friction working, not creep
+    (models/cheetah/README.md, "Stability calibration")."""
     model = stiff_hips(load_model(world))
     feet = list(indices(model).foot_geom)
     torso = indices(model).torso_body
@@ -151,8 +143,13 @@ def test_loaded_feet_do_not_creep_below_the_friction_limit(world: CheetahWorld) 
         start = data.geom_xpos[feet, 0].copy()
         data.xfrc_applied[torso, 0] = push  # a fifth of the normal load (weight + one weight pushing down)
         data.xfrc_applied[torso, 2] = -10.0
+        data.xfrc_applied[torso, 4] = -push * data.xipos[torso, 2]  # line of action at floor level
         mujoco.mj_step(model, data, nstep=round(0.3 / model.opt.timestep))
         moved.append(data.geom_xpos[feet, 0] - start)
     assert np.abs(moved[1] - moved[0]).max() < 0.004
+    for i in range(data.ncon):  # and every contact carries its share well inside the friction cone
+        force = np.zeros(6)
+        mujoco.mj_contactForce(model, data, i, force)
+        assert np.hypot(force[1], force[2]) < 0.5 * force[0]
     mu = {float(c.friction[0]) for c in data.contact[: data.ncon]}
     assert mu == {INFINITE_FRICTION if world.infinite_friction else world.foot_friction}
