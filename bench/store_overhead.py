@@ -109,7 +109,8 @@ def sqlite_store() -> Iterator[str]:
 
 
 @contextmanager
-def pg_store() -> Iterator[str | None]:
+def pg_store(prefix: str = "bench_overhead") -> Iterator[str | None]:
+    """A fresh PostgreSQL database on the local server for the benchmark (None, and a line, if none answers)."""
     try:
         import psycopg
 
@@ -118,7 +119,7 @@ def pg_store() -> Iterator[str | None]:
         print(f"postgresql: skipped, no server at {PG_ADMIN} ({type(exc).__name__})")
         yield None
         return
-    name = f"bench_overhead_{uuid.uuid4().hex[:8]}"
+    name = f"{prefix}_{uuid.uuid4().hex[:8]}"
     with admin:
         admin.execute(f'CREATE DATABASE "{name}"')
         try:

@@ -35,12 +35,12 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from bench.store_overhead import pg_store
 from campaign.loop import FLUSH_OUTCOMES
 from campaign.store import repository as repo
 from campaign.store.engine import open_store
 from workers.contract import TrialOutcome
 
-PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 PARAMS = [f"p{i:02d}" for i in range(13)]
 
 
@@ -120,24 +120,16 @@ def sqlite_pair() -> Iterator[tuple[str, str]]:
 
 @contextmanager
 def pg_pair() -> Iterator[tuple[str, str] | None]:
-    try:
-        import psycopg
+    """One fresh database for both: ours in ``public``, Optuna's tables in a schema of their own."""
+    import psycopg
 
-        admin = psycopg.connect(PG_ADMIN, autocommit=True, connect_timeout=3)
-    except Exception as exc:  # noqa: BLE001 - any failure means "no server here"
-        print(f"postgresql: skipped, no server at {PG_ADMIN} ({type(exc).__name__})")
-        yield None
-        return
-    name = f"bench_vs_optuna_{uuid.uuid4().hex[:8]}"
-    with admin:
-        admin.execute(f'CREATE DATABASE "{name}"')
-        try:
-            base = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-            with psycopg.connect(f"postgresql://postgres@127.0.0.1:5432/{name}", autocommit=True) as conn:
-                conn.execute("CREATE SCHEMA optuna")
-            yield base, f"{base}?options=-csearch_path%3Doptuna"
-        finally:
-            admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with pg_store("bench_vs_optuna") as base:
+        if base is None:
+            yield None
+            return
+        with psycopg.connect(base.replace("postgresql+psycopg://", "postgresql://", 1), autocommit=True) as conn:
+            conn.execute("CREATE SCHEMA optuna")
+        yield base, f"{base}?options=-csearch_path%3Doptuna"
 
 
 def compare(backend: str, urls: tuple[str, str], sizes: list[int], budget_s: float) -> None:

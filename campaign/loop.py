@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.metadata
-import math
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -22,7 +21,7 @@ from campaign import seeding
 from campaign import spec as spec_module
 from campaign.errors import SpecError, UsageError
 from campaign.executors.base import Executor, Retry
-from campaign.scoring import aggregate
+from campaign.scoring import aggregate, trial_score
 from campaign.spec import CampaignSpec, blocking_changes
 from campaign.stopping import StopRules, check_stop
 from campaign.store import repository as repo
@@ -354,7 +353,7 @@ class CampaignRunner:
         failures = 0
         for m in members:
             rows = scores[m]
-            values = [s if s is not None and math.isfinite(s) else self.task.failure_score for _, _, s, _ in rows]
+            values = [trial_score(status, s, self.task.failure_score) for _, status, s, _ in rows]
             flags = [ok for _, _, _, ok in rows]
             fitness[m] = aggregate(self.spec.evaluation.aggregate, values, flags)
             successes[m] = sum(flags)

@@ -12,7 +12,6 @@ harmless.
 
 from __future__ import annotations
 
-import json
 import math
 import socket
 from dataclasses import dataclass
@@ -136,9 +135,9 @@ def report(
         spec = spec_module.loads(campaign.spec_text, source=f"<stored spec of {campaign.name}>")
         task = get_task(spec.task)
         outcome = _outcome(task, spec, trial, measurements, abort)
-        row_values = repo.outcome_row(outcome, task.failure_score, None)
+        values = repo.outcome_values(outcome, task.failure_score)
         if trial.status in ("ok", "failed", "diverged", "timeout", "aborted"):
-            if _same_as_stored(trial, row_values):
+            if all(getattr(trial, column) == value for column, value in values.items() if column != "wall_seconds"):
                 return ReportResult(trial_id, trial.status, trial.fitness, repeated=True)
             raise UsageError(f"trial {trial_id}: already reported (status {trial.status}); nothing changed")
         if trial.status != "claimed":
@@ -149,15 +148,8 @@ def report(
                 "been handed to another robot); nothing changed"
             )
         now = repo.utcnow()
-        trial.status = outcome.status
-        trial.fitness = outcome.fitness if outcome.status == "ok" else None
-        trial.score = outcome.fitness if outcome.status == "ok" else task.failure_score
-        trial.success = bool(outcome.success) if outcome.status == "ok" else False
-        falls = outcome.metrics.get("falls")
-        trial.falls = int(falls) if falls is not None else None
-        trial.metrics = outcome.metrics
-        trial.error = outcome.error
-        trial.sim_seconds = outcome.sim_seconds
+        for column, value in values.items():
+            setattr(trial, column, value)
         trial.wall_seconds = (now - repo.as_utc(trial.started_at)).total_seconds() if trial.started_at else None
         trial.finished_at = now
         trial.lease_owner = None
@@ -180,37 +172,3 @@ def _outcome(task, spec, trial: Trial, measurements, abort) -> TrialOutcome:  # 
         trial_id=trial.id, status="ok", fitness=float(evaluation.fitness), success=bool(evaluation.success),
         metrics=evaluation.metrics, sim_seconds=0.0,
     )
-
-
-def _same_as_stored(trial: Trial, values: tuple[Any, ...]) -> bool:
-    status, fitness, score, success, falls, metrics_json, error = values[:7]
-    return (
-        trial.status == status and trial.fitness == fitness and trial.score == score
-        and bool(trial.success) == success and trial.falls == falls
-        and (trial.metrics or {}) == json.loads(metrics_json) and trial.error == error
-    )
-
-
-@dataclass(frozen=True)
-class Board:
-    """The open generation's external trials, as the coordinator shows them."""
-
-    pending: int
-    claimed: list[tuple[int, str, str]]
-    done: int
-    total: int
-
-
-def board(store: Store, generation_id: int) -> Board:
-    with store.read() as session:
-        rows = session.execute(
-            select(Trial.id, Trial.status, Trial.lease_owner, Trial.lease_expires_at).where(
-                Trial.generation_id == generation_id
-            )
-        ).all()
-    claimed = [
-        (r.id, r.lease_owner or "?", f"{repo.as_utc(r.lease_expires_at):%H:%M:%S}")
-        for r in rows if r.status == "claimed" and r.lease_expires_at is not None
-    ]
-    done = sum(1 for r in rows if r.status not in ("pending", "claimed"))
-    return Board(pending=sum(1 for r in rows if r.status == "pending"), claimed=claimed, done=done, total=len(rows))

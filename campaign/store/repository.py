@@ -23,6 +23,7 @@ from sqlalchemy import bindparam, func, insert, select, update
 from sqlalchemy.orm import Session, defer
 
 from campaign.errors import LeaseHeldError, StaleEpochError, UsageError
+from campaign.scoring import trial_score
 from campaign.store.engine import Store
 from campaign.store.models import FINAL_TRIAL_STATUSES, Campaign, Generation, Individual, Trial
 from workers.contract import TrialOutcome
@@ -404,24 +405,33 @@ def _record_sql(dialect: str) -> str:
     )
 
 
-def outcome_row(outcome: TrialOutcome, failure_score: float, finished: Any) -> tuple[Any, ...]:
-    """One outcome as the UPDATE's parameters (see ``_RECORD_COLUMNS``, then id and attempt)."""
+def outcome_values(outcome: TrialOutcome, failure_score: float) -> dict[str, Any]:
+    """The trial columns an outcome sets (all of ``_RECORD_COLUMNS`` but ``finished_at``).
+
+    ``score`` follows ``campaign.scoring.trial_score``: the fitness of an ``ok`` trial, the task's failure score
+    for every other status.
+    """
     ok = outcome.status == "ok"
     falls = outcome.metrics.get("falls")
-    return (
-        outcome.status,
-        outcome.fitness if ok else None,
-        outcome.fitness if ok else failure_score,
-        bool(outcome.success) if ok else False,
-        int(falls) if falls is not None else None,
-        json.dumps(outcome.metrics),
-        outcome.error,
-        outcome.sim_seconds,
-        outcome.wall_seconds,
-        finished,
-        outcome.trial_id,
-        outcome.attempt,
-    )
+    return {
+        "status": outcome.status,
+        "fitness": outcome.fitness if ok else None,
+        "score": trial_score(outcome.status, outcome.fitness, failure_score),
+        "success": bool(outcome.success) if ok else False,
+        "falls": int(falls) if falls is not None else None,
+        "metrics": outcome.metrics,
+        "error": outcome.error,
+        "sim_seconds": outcome.sim_seconds,
+        "wall_seconds": outcome.wall_seconds,
+    }
+
+
+def outcome_row(outcome: TrialOutcome, failure_score: float, finished: Any) -> tuple[Any, ...]:
+    """One outcome as the UPDATE's parameters (see ``_RECORD_COLUMNS``, then id and attempt)."""
+    values = outcome_values(outcome, failure_score)
+    values["metrics"] = json.dumps(values["metrics"])
+    values["finished_at"] = finished
+    return (*(values[c] for c in _RECORD_COLUMNS), outcome.trial_id, outcome.attempt)
 
 
 def record_outcomes(
@@ -605,18 +615,3 @@ def trial_counts(store: Store, generation_id: int) -> TrialCounts:
         failed=sum(n for s, n in by_status.items() if s in FINAL_TRIAL_STATUSES and s != "ok"),
         claimed=by_status.get("claimed", 0),
     )
-
-
-def generation_best_so_far(store: Store, generation_id: int) -> tuple[float | None, float | None]:
-    """Best and mean trial fitness recorded so far in an open generation (for live progress)."""
-    with store.read() as session:
-        best, mean = session.execute(
-            select(func.max(Trial.fitness), func.avg(Trial.fitness)).where(
-                Trial.generation_id == generation_id, Trial.status == "ok"
-            )
-        ).one()
-    return best, mean
-
-
-def spec_document(info: CampaignInfo) -> dict[str, Any]:
-    return json.loads(json.dumps(info.spec_json))
