@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from workers.cheetah.cpg import GAITS
+from workers.cheetah.model import CheetahWorld, indices, load_model
 from workers.cheetah.task import BASE_PARAMETERS, BOUNDS, RUN
 from workers.contract import TrialSpec
 from workers.tasks import TaskOptionError, get_task, run_trial, task_names
@@ -121,3 +123,23 @@ def test_the_chunked_rollout_equals_a_plain_step_loop_bit_for_bit() -> None:
         data.ctrl[:] = row
         mujoco.mj_step(model, data)
     assert (states[-1, 1 : 1 + model.nq] == data.qpos).all()
+
+
+def test_knee_delay_retimes_only_the_knee_commands() -> None:
+    """``knee_delay_s`` shifts the knee rule back in time by whole steps and leaves the hip rule alone."""
+    options = {"gait": "pace", "settle_s": 0.5, "actuate_s": 1.0}
+    params = dict(BASE_PARAMETERS["pace"])
+    model = load_model(CheetahWorld())
+    idx = indices(model)
+    plain, n_settle = RUN._controls(model, params, RUN.resolve_options(options))
+    delayed, _ = RUN._controls(model, params, RUN.resolve_options({**options, "knee_delay_s": 0.1}))
+    lag = 50  # 0.1 s at the model's 2 ms step
+    hips, knees = list(idx.hip_ctrl), list(idx.knee_ctrl)
+    assert np.array_equal(plain[:, hips], delayed[:, hips])
+    assert np.array_equal(delayed[n_settle + lag :, knees], plain[n_settle:-lag, knees])
+    assert not np.array_equal(delayed[:, knees], plain[:, knees])
+    # before the settling ends nothing is commanded, with or without the delay
+    assert not delayed[:n_settle].any()
+    with pytest.raises(TaskOptionError, match="settle_s") as refused:
+        RUN.resolve_options({**options, "knee_delay_s": 0.6})
+    assert refused.value.key == "knee_delay_s"

@@ -9,6 +9,12 @@ actuated period, in m/s, as in the report's experiments; the metrics add the lat
 The parameters are the five the report sweeps in its Tables 1 and 2. Their base values are the end points of
 the naive sequential experiments of Table 1 (section 7) for the chosen gait.
 
+Option ``knee_delay_s`` (default 0, the report's mapping) applies the knee rule to the CPG state that much
+earlier than the hip rule. It is not in the report: the hip servo follows its command about 0.1 s late at the
+Table 2 frequencies (its Fig. 15; 85 degrees at the pace's 0.5 s period in this model), so the knee rule, which
+assumes the leg is where the CPG says, extends the leg while the real hip is still swinging forward. The option
+re-times the knee against the lagging hip; models/cheetah/README.md gives what it changes.
+
 The control sequence is open loop, so it is computed whole before the rollout and the physics runs in C
 (``mujoco.rollout``) in chunks, with a health check and a deadline check after each one.
 """
@@ -110,6 +116,7 @@ class CheetahRun(Task):
         "max_retract": MAX_RETRACT,
         "cpg_substeps": 1,
         "stance_frequency": "omega_swing",
+        "knee_delay_s": 0.0,
     }
     world_defaults: ClassVar[dict[str, Any]] = {
         "spring_fore": 3000.0,
@@ -134,6 +141,8 @@ class CheetahRun(Task):
                 "stance_frequency",
                 f"expected one of {', '.join(STANCE_FREQUENCIES)}, got {resolved['stance_frequency']!r}",
             )
+        if not 0.0 <= resolved["knee_delay_s"] <= min(1.0, resolved["settle_s"]):
+            raise TaskOptionError("knee_delay_s", "must be between 0 and min(1 s, settle_s)")
         if not 1 <= resolved["cpg_substeps"] <= 64:
             raise TaskOptionError("cpg_substeps", "must be between 1 and 64")
         return resolved
@@ -212,17 +221,20 @@ class CheetahRun(Task):
         network = HopfNetwork(opts["gait"], float(params["omega_swing"]), float(params["omega_stance"]))
         x, y = trajectory(network, n_total, dt, opts["cpg_substeps"])
         # the command applied during step k is computed from the CPG state at time k * dt
-        hip, knee = servo_commands(
-            network,
-            x[n_settle:n_total],
-            y[n_settle:n_total],
-            amplitude=float(params["amplitude"]),
-            offset_fore=float(params["offset_fore"]),
-            offset_hind=float(params["offset_hind"]),
-            min_retract=opts["min_retract"],
-            max_retract=opts["max_retract"],
-            stance_frequency=opts["stance_frequency"],
-        )
+        mapping = {
+            "amplitude": float(params["amplitude"]),
+            "offset_fore": float(params["offset_fore"]),
+            "offset_hind": float(params["offset_hind"]),
+            "min_retract": opts["min_retract"],
+            "max_retract": opts["max_retract"],
+            "stance_frequency": opts["stance_frequency"],
+        }
+        hip, knee = servo_commands(network, x[n_settle:n_total], y[n_settle:n_total], **mapping)
+        lag = round(opts["knee_delay_s"] / dt)
+        if lag:
+            # the knee rule applied to the CPG state ``knee_delay_s`` earlier (never before t = 0)
+            past = slice(n_settle - lag, n_total - lag)
+            _, knee = servo_commands(network, x[past], y[past], **mapping)
         idx = indices(model)
         controls = np.zeros((n_total, model.nu))
         controls[n_settle:, list(idx.hip_ctrl)] = hip
