@@ -1,5 +1,5 @@
 """The Table-3 summary of seed report 001 (section 8.6): per campaign, the configurations tested, the maximum
-speed and how many configurations ran faster than each of a few speeds.
+and mean speed and how many configurations ran faster than each of a few speeds.
 
 Read from the store only. A configuration is one individual with a stored fitness (its repeats already
 aggregated); for ``cheetah.run`` the fitness is the forward speed in m/s, so the counts are those of the
@@ -33,6 +33,8 @@ class TableRow:
     tested: int
     pending: int
     max_fitness: float | None
+    #: mean over the configurations tested (the report gives the pace's, 0.11 m/s, in section 8.3)
+    mean_fitness: float | None
     #: (threshold, number of configurations with a fitness strictly above it), in threshold order
     above: tuple[tuple[float, int], ...]
 
@@ -64,6 +66,7 @@ def table_rows(
                 tested=tested,
                 pending=len(frame) - tested,
                 max_fitness=float(finite.max()) if tested else None,
+                mean_fitness=float(finite.mean()) if tested else None,
                 above=tuple((float(t), int((finite > t).sum()) if tested else 0) for t in thresholds),
             )
         )
@@ -76,11 +79,13 @@ def render_table(rows: Sequence[TableRow], unit: str = "m/s") -> Table:
     table.add_column("campaign", no_wrap=True)
     table.add_column("configs", justify="right")
     table.add_column("max", justify="right")
+    table.add_column("mean", justify="right")
     thresholds = [t for t, _ in rows[0].above] if rows else []
     for t in thresholds:
         table.add_column(f"> {t:g}", justify="right")
     for row in rows:
         tested = f"{row.tested}" + (f"+{row.pending}?" if row.pending else "")
         best = f"{row.max_fitness:.3f}" if row.max_fitness is not None else "-"
-        table.add_row(row.campaign, tested, best, *(str(n) for _, n in row.above))
+        mean = f"{row.mean_fitness:.3f}" if row.mean_fitness is not None else "-"
+        table.add_row(row.campaign, tested, best, mean, *(str(n) for _, n in row.above))
     return table

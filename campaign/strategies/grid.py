@@ -99,7 +99,19 @@ class Axis(BaseModel):
             return list(self.points)
         if self.around is not None:
             return None
-        return [float(v) for v in np.linspace(self.low, self.high, self.count)]
+        return even_values(self.low, self.high, self.count)
+
+
+def even_values(low: float, high: float, count: int) -> list[float]:
+    """``count`` even steps from ``low`` to ``high``, as a researcher would write them down: each value rounded
+    to 15 significant digits (0.30000000000000004 -> 0.3) and a value within a billionth of a step of zero
+    made exactly 0.0 (linspace(-0.2, 0.4, 4) has 2.8e-17 where the grid means 0)."""
+    step = (high - low) / (count - 1)
+    values = []
+    for v in np.linspace(low, high, count):
+        v = float(v)
+        values.append(0.0 if abs(v) <= 1e-9 * abs(step) else float(f"{v:.15g}"))
+    return values
 
 
 def check_size(total: int, loc: list[str | int]) -> None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, model_validator
 
 from campaign.strategies.base import (
@@ -36,7 +35,14 @@ from campaign.strategies.base import (
     setting_error,
     setting_errors,
 )
-from campaign.strategies.grid import Axis, axes_problems, check_size, fixed_problems, grid_points
+from campaign.strategies.grid import (
+    Axis,
+    axes_problems,
+    check_size,
+    even_values,
+    fixed_problems,
+    grid_points,
+)
 
 
 def _fixed_value(value: Any) -> float | str:
@@ -201,8 +207,7 @@ def space_width(bound: Any) -> float:
 def centred_axis(center: float, width: float, count: int, bound: Any) -> list[float]:
     """``count`` even steps over ``width`` centred on ``center``, shifted to stay within ``bound``."""
     low = min(max(center - width / 2.0, bound.low), bound.high - width)
-    values = np.clip(np.linspace(low, low + width, count), bound.low, bound.high)
-    return [float(v) for v in values]
+    return [min(max(v, bound.low), bound.high) for v in even_values(low, low + width, count)]
 
 
 def _expect(state: dict[str, Any], *, pending: bool) -> None:

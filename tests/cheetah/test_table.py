@@ -89,6 +89,7 @@ def test_rows_count_configurations_and_thresholds(url: str) -> None:
         store.dispose()
     assert row.tested == 15 and row.pending == 0
     assert row.max_fitness == pytest.approx(float(fitness.max())) == pytest.approx(0.0, abs=1e-12)
+    assert row.mean_fitness == pytest.approx(float(fitness.mean())) and row.mean_fitness < -0.1
     assert [n for _, n in row.above] == [int((fitness > t).sum()) for t in (-0.1, -0.3, -1.0)]
     # > -0.1: x0 = 0 (three x1); > -0.3: and x0 = +-0.5 with x1 = 0; > -1: every |x0| <= 0.5 (strictly above)
     assert [n for _, n in row.above] == [3, 5, 9]
@@ -105,6 +106,7 @@ def test_a_short_cheetah_grid_summarises_forward_speed(url: str) -> None:
     speeds = trials["metric.speed"].astype(float)
     assert row.tested == 4
     assert row.max_fitness == pytest.approx(float(speeds.max()))
+    assert row.mean_fitness == pytest.approx(float(speeds.mean()))
     assert [t for t, _ in row.above] == list(DEFAULT_THRESHOLDS)
     assert [n for _, n in row.above] == [int((speeds > t).sum()) for t in DEFAULT_THRESHOLDS]
 

@@ -11,6 +11,7 @@ import pytest
 from pydantic import ValidationError
 
 from campaign.strategies import MAX_GRID_POINTS, Start, StrategyError, format_problems, get_strategy
+from campaign.strategies.grid import even_values
 
 from .harness import SPACE, drive, quadratic
 
@@ -110,3 +111,13 @@ def test_a_whole_grid_runs_in_one_generation_by_default():
     assert strategy.population(state) == 9 and strategy.planned_generations(state) == 1
     _, run = drive(strategy, state, 5)
     assert [len(g) for g in run.candidates] == [9]
+
+
+def test_even_ranges_hold_the_values_a_researcher_writes_down() -> None:
+    """linspace(-0.2, 0.4, 4) has 2.8e-17 where the grid means 0, and 0.1 + 3 * 0.1 is 0.30000000000000004."""
+    assert even_values(-0.2, 0.4, 4) == [-0.2, 0.0, 0.2, 0.4]
+    assert even_values(-0.4, 0.2, 4)[2] == 0.0
+    assert even_values(0.0, 0.3, 4) == [0.0, 0.1, 0.2, 0.3]
+    assert even_values(1e-9, 4e-9, 4) == [1e-9, 2e-9, 3e-9, 4e-9]  # small units are not rounded away
+    thirds = even_values(0.0, 0.4, 4)
+    assert thirds[1] == pytest.approx(0.4 / 3, rel=1e-14) and thirds[-1] == 0.4
