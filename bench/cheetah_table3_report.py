@@ -46,6 +46,8 @@ def sweep_figures(store: results.Results, name: str) -> dict[str, Any] | None:
     generations = store.generations(name)
     start = pd.to_datetime(generations["created_at"]).min()
     end = pd.to_datetime(generations["closed_at"]).max()
+    if pd.isna(end):  # still running: up to the last recorded outcome
+        end = pd.to_datetime(done["finished_at"]).max()
     minutes = (end - start).total_seconds() / 60.0
     return {
         "configs": len(done),

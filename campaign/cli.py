@@ -519,6 +519,8 @@ def table_command(
     ] = "0.09,0.12,0.15,0.18",
 ) -> None:
     """Seed 001's Table 3: configurations tested, maximum fitness, and how many beat each threshold."""
+    from rich.measure import Measurement
+
     from campaign.table import parse_thresholds, render_table, table_rows
 
     try:
@@ -527,7 +529,10 @@ def table_command(
         except ValueError as exc:
             raise UsageError(f"--thresholds: {exc}") from None
         st = open_store(store, create=False)
-        out.print(render_table(table_rows(st, names, limits)))
+        table = render_table(table_rows(st, names, limits))
+        # as wide as the table needs, also into a pipe or file (rich assumes 80 columns there)
+        needed = Measurement.get(out, out.options.update(width=1000), table).maximum
+        out.print(table, width=max(out.width, needed))
     except CampaignError as exc:
         raise _fail(exc) from None
 

@@ -74,18 +74,26 @@ def table_rows(
 
 
 def render_table(rows: Sequence[TableRow], unit: str = "m/s") -> Table:
-    """The rows as a rich table, one line per campaign; ``configs`` reads ``N+P?`` while P are pending."""
-    table = Table(title=f"seed 001 Table 3: fitness (forward speed, {unit}) per configuration")
-    table.add_column("campaign", no_wrap=True)
-    table.add_column("configs", justify="right")
-    table.add_column("max", justify="right")
-    table.add_column("mean", justify="right")
+    """The rows as a rich table, one line per campaign; ``configs`` reads ``N+P?`` while P are pending.
+
+    Every column is as wide as its widest cell, so the table is never squeezed into ellipses (a console of a
+    pipe or file is 80 columns wide; the CLI prints it at the width it needs)."""
     thresholds = [t for t, _ in rows[0].above] if rows else []
-    for t in thresholds:
-        table.add_column(f"> {t:g}", justify="right")
-    for row in rows:
-        tested = f"{row.tested}" + (f"+{row.pending}?" if row.pending else "")
-        best = f"{row.max_fitness:.3f}" if row.max_fitness is not None else "-"
-        mean = f"{row.mean_fitness:.3f}" if row.mean_fitness is not None else "-"
-        table.add_row(row.campaign, tested, best, mean, *(str(n) for _, n in row.above))
+    header = ["campaign", "configs", "max", "mean", *(f"> {t:g}" for t in thresholds)]
+    cells = [
+        [
+            row.campaign,
+            f"{row.tested}" + (f"+{row.pending}?" if row.pending else ""),
+            f"{row.max_fitness:.3f}" if row.max_fitness is not None else "-",
+            f"{row.mean_fitness:.3f}" if row.mean_fitness is not None else "-",
+            *(str(n) for _, n in row.above),
+        ]
+        for row in rows
+    ]
+    table = Table(title=f"seed 001 Table 3: fitness (forward speed, {unit}) per configuration")
+    for k, name in enumerate(header):
+        width = max(len(name), *(len(line[k]) for line in cells)) if cells else len(name)
+        table.add_column(name, justify="left" if k == 0 else "right", no_wrap=True, min_width=width)
+    for line in cells:
+        table.add_row(*line)
     return table

@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from typing import Self
 
 from workers.contract import TrialOutcome, TrialSpec
 
@@ -42,7 +43,7 @@ class Executor(abc.ABC):
     def close(self) -> None:
         """Release whatever the executor started."""
 
-    def __enter__(self) -> Executor:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

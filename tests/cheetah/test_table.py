@@ -117,6 +117,10 @@ def test_the_command_prints_one_line_per_campaign_and_refuses_unknown_names(url:
     result = cli.invoke(app, ["table", "table_sphere", "--store", url, "--thresholds", "-0.1,-0.3"])
     assert result.exit_code == 0, result.output
     assert "table_sphere" in result.output and "15" in result.output and "> -0.3" in result.output
+    # into a pipe (80 columns for rich) the table is printed whole, never squeezed into ellipses
+    many = ",".join(f"-{k / 10:g}" for k in range(1, 12))
+    wide = cli.invoke(app, ["table", "table_sphere", "--store", url, "--thresholds", many])
+    assert wide.exit_code == 0 and "…" not in wide.output and "> -1.1" in wide.output and "configs" in wide.output
     missing = cli.invoke(app, ["table", "nope", "--store", url])
     assert missing.exit_code == 2
     bad = cli.invoke(app, ["table", "table_sphere", "--store", url, "--thresholds", "fast"])

@@ -53,7 +53,7 @@ def invoke(*args: str) -> str:
 
 
 def test_start_prints_a_summary_table(started) -> None:  # type: ignore[no-untyped-def]
-    path, url = started
+    _path, url = started
     output = invoke("show", "cli", "--store", url)
     for number in ("0", "1", "2"):
         assert f"│ {' ' * 9}{number} │" in output

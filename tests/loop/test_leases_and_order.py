@@ -125,7 +125,9 @@ def test_an_expired_lease_is_taken_over(store_url: str, tmp_path: Path, snapshot
 
 
 def test_a_lease_of_a_dead_local_process_is_taken_over(sqlite_url: str) -> None:
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True, check=True
+    )
     store, info = _created(sqlite_url)
     repo.acquire_lease(store, info.id, f"{socket.gethostname()}:{dead.stdout.strip()}", ttl_s=600)  # type: ignore[arg-type]
     assert run(sqlite_url).status == "finished"

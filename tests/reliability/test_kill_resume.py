@@ -59,7 +59,7 @@ NAMED_POINTS = [
 
 def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "campaign.cli", *args], capture_output=True, text=True, timeout=timeout
+        [sys.executable, "-m", "campaign.cli", *args], capture_output=True, text=True, timeout=timeout, check=False
     )
 
 
@@ -89,7 +89,7 @@ def campaign_file(tmp_path: Path) -> Path:
 def test_kill_at_named_point_then_restart(point: str, nth: int, store_url: str, campaign_file: Path, reference, snapshot) -> None:  # type: ignore[no-untyped-def]
     crashed = subprocess.run(
         [sys.executable, str(HERE / "crasher.py"), store_url, str(campaign_file), point, str(nth)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True, text=True, timeout=120, check=False,
     )
     assert crashed.returncode == -signal.SIGKILL, crashed.stderr
     check_store(store_url)

@@ -149,7 +149,7 @@ def test_scripted_robots_drive_a_campaign_end_to_end(tmp_path: Path) -> None:
             proc.wait(timeout=30)
             killed = True
     assert final_trials(url) == TOTAL
-    out, err = proc.communicate(timeout=120)
+    _out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert killed and expired_case and bad_cases
     store = open_store(url)
