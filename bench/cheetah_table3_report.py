@@ -6,7 +6,8 @@ Run the campaigns first (each is one ``campaign start``; README, "The Cheetah sw
 
 Prints, for the five Table-2 campaigns ``cheetah_t2_{walk1,walk2,pace,trot,bound}{suffix}``: configurations
 tested, maximum and mean forward speed, the counts above 0.09 / 0.12 / 0.15 / 0.18 m/s (the report's values
-beside each), the share that tipped over and the share that moved forwards, the sweep's rate in configurations
+beside each), the share that tipped over and the share that moved forwards, the maximum and the counts among the
+configurations that stayed upright, the sweep's rate in configurations
 per minute (from the first generation's creation to the last one's close, stored timestamps; the
 coordinator's start and Ray's are outside it), and the ``--top`` fastest
 configurations of each. Then, for the naive campaigns ``cheetah_naive_{walk,pace,trot,bound}{suffix}`` present in
@@ -55,6 +56,10 @@ def sweep_figures(store: results.Results, name: str) -> dict[str, Any] | None:
         "mean": float(speed.mean()),
         "above": tuple(int((speed > t).sum()) for t in DEFAULT_THRESHOLDS),
         "tipped": float(done["metric.tipped_over"].astype(float).mean()),
+        "upright_max": float(speed[done["metric.tipped_over"].astype(float) == 0].max()),
+        "upright_above": tuple(
+            int(((speed > t) & (done["metric.tipped_over"].astype(float) == 0)).sum()) for t in DEFAULT_THRESHOLDS
+        ),
         "forward": float((speed > 0).mean()),
         "per_minute": len(done) / minutes if minutes > 0 else float("nan"),
         "trial_wall_s": float(done["wall_seconds"].astype(float).mean()),
@@ -82,8 +87,9 @@ def main() -> None:
     with results.open(args.url) as store:
         print(f"Table 3 (ours / report), campaigns cheetah_t2_*{args.suffix}")
         head = ["gait", "configs", "max m/s", "mean m/s"] + [f"> {t:g}" for t in DEFAULT_THRESHOLDS]
-        print("| " + " | ".join(head + ["tipped", "forward", "configs/min", "s/trial"]) + " |")
-        print("|" + "---|" * (len(head) + 4))
+        extra = ["tipped", "forward", "upright: max", "upright: counts", "configs/min", "s/trial"]
+        print("| " + " | ".join(head + extra) + " |")
+        print("|" + "---|" * (len(head) + len(extra)))
         figures = {}
         for gait, paper in REPORT_TABLE3.items():
             fig = sweep_figures(store, f"cheetah_t2_{gait}{args.suffix}")
@@ -99,6 +105,8 @@ def main() -> None:
                 *(f"{ours} / {theirs}" for ours, theirs in zip(fig["above"], paper["above"], strict=True)),
                 f"{fig['tipped']:.0%}",
                 f"{fig['forward']:.0%}",
+                f"{fig['upright_max']:.3f}",
+                "/".join(str(n) for n in fig["upright_above"]),
                 f"{fig['per_minute']:.0f}",
                 f"{fig['trial_wall_s']:.2f}",
             ]
