@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +145,19 @@ def test_knee_delay_retimes_only_the_knee_commands() -> None:
     with pytest.raises(TaskOptionError, match="settle_s") as refused:
         RUN.resolve_options({**options, "knee_delay_s": 0.6})
     assert refused.value.key == "knee_delay_s"
+
+
+@pytest.mark.parametrize(
+    "variant",
+    sorted((Path(__file__).resolve().parents[2] / "campaigns.d").glob("cheetah_t2_*_knee_delay*.toml")),
+    ids=lambda p: p.stem,
+)
+def test_knee_delay_variants_change_only_the_knee_timing(variant: Path) -> None:
+    """Each ``*_knee_delay`` file is its Table-2 original with ``knee_delay_s`` set: same grid, world, trials."""
+    original = variant.with_name(variant.name.split("_knee_delay")[0] + ".toml")
+    base, changed = (tomllib.loads(p.read_text()) for p in (original, variant))
+    delay = changed["task"].pop("knee_delay_s")
+    assert 0 < delay <= changed["task"]["settle_s"]
+    assert changed["campaign"].pop("name") == variant.stem and base["campaign"].pop("name") == original.stem
+    changed["campaign"].pop("description"), base["campaign"].pop("description")
+    assert changed == base
