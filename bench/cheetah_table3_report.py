@@ -44,6 +44,7 @@ def sweep_figures(store: results.Results, name: str) -> dict[str, Any] | None:
     trials = store.trials(name)
     done = trials[trials["fitness"].notna()]
     speed = done["fitness"].astype(float)
+    tipped = done["metric.tipped_over"].astype(float) > 0
     generations = store.generations(name)
     start = pd.to_datetime(generations["created_at"]).min()
     end = pd.to_datetime(generations["closed_at"]).max()
@@ -55,11 +56,9 @@ def sweep_figures(store: results.Results, name: str) -> dict[str, Any] | None:
         "max": float(speed.max()),
         "mean": float(speed.mean()),
         "above": tuple(int((speed > t).sum()) for t in DEFAULT_THRESHOLDS),
-        "tipped": float(done["metric.tipped_over"].astype(float).mean()),
-        "upright_max": float(speed[done["metric.tipped_over"].astype(float) == 0].max()),
-        "upright_above": tuple(
-            int(((speed > t) & (done["metric.tipped_over"].astype(float) == 0)).sum()) for t in DEFAULT_THRESHOLDS
-        ),
+        "tipped": float(tipped.mean()),
+        "upright_max": float(speed[~tipped].max()),
+        "upright_above": tuple(int(((speed > t) & ~tipped).sum()) for t in DEFAULT_THRESHOLDS),
         "forward": float((speed > 0).mean()),
         "per_minute": len(done) / minutes if minutes > 0 else float("nan"),
         "trial_wall_s": float(done["wall_seconds"].astype(float).mean()),

@@ -175,12 +175,7 @@ class CheetahRun(Task):
     ) -> Evaluation:
         """One rollout. The trial is deterministic: the CPG starts from a fixed state and ``seed`` is unused."""
         del seed
-        opts = self.resolve_options(options)
-        wld = self.resolve_world(world)
-        model = load_model(CheetahWorld(wld["spring_fore"], wld["spring_hind"], wld["foot_friction"]))
-        controls, n_settle = self._controls(model, params, opts)
-        states = _rollout(model, controls, deadline)
-        return _evaluation(model, states, n_settle, opts)
+        return self._run(params, options, world, deadline)[0]
 
     def observe(
         self,
@@ -199,14 +194,20 @@ class CheetahRun(Task):
         evaluation was computed from.
         """
         del seed
+        evaluation, model, states = self._run(params, options, world, deadline)
+        _play(model, states, FrameClock(observer, fps))
+        return evaluation
+
+    def _run(
+        self, params: dict[str, float], options: dict[str, Any], world: dict[str, Any], deadline: float | None
+    ) -> tuple[Evaluation, mujoco.MjModel, np.ndarray]:
+        """The rollout of one trial: its evaluation, the model it ran on and the state after every step."""
         opts = self.resolve_options(options)
         wld = self.resolve_world(world)
         model = load_model(CheetahWorld(wld["spring_fore"], wld["spring_hind"], wld["foot_friction"]))
         controls, n_settle = self._controls(model, params, opts)
         states = _rollout(model, controls, deadline)
-        evaluation = _evaluation(model, states, n_settle, opts)
-        _play(model, states, FrameClock(observer, fps))
-        return evaluation
+        return _evaluation(model, states, n_settle, opts), model, states
 
     def _controls(
         self, model: mujoco.MjModel, params: dict[str, float], opts: dict[str, Any]
