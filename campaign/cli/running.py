@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -100,6 +102,7 @@ def _run(
     _refuse_before_creating(spec, store_url)
     store = open_store(store_url, create=True)
     flag = StopFlag()
+    flag.on_set.append(lambda: _say_stopping(flag.signal_name))
     previous = _install_signals(flag)
     kind = executor_kind or spec.execution.executor
     try:
@@ -157,6 +160,15 @@ def _install_signals(flag: Any) -> dict[signal.Signals, Any]:
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, handler)
     return previous
+
+
+def _say_stopping(reason: str | None) -> None:
+    """Tell the terminal at once that a stop was taken (the run may take a while to finish its trials in
+    flight). Called from a signal handler or the lease keeper's thread, so it writes the descriptor itself:
+    a buffered stream that the progress display is writing may not be entered again."""
+    line = f"stopping ({reason}): no new trials start; those in flight finish and are stored\n"
+    with contextlib.suppress(OSError):
+        os.write(2, line.encode())
 
 
 def _restore_signals(previous: dict[signal.Signals, Any]) -> None:

@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -24,6 +23,8 @@ name = "bench.sphere"
 dimensions = 3
 noise = 0.01
 delay_s = 0.01
+hold_dir = "{gate}"
+hold_after = 30
 
 [strategy]
 kind = "es"
@@ -66,46 +67,54 @@ def start(path: Path, url: str) -> subprocess.Popen[str]:
 
 
 def interrupt_then_resume(  # type: ignore[no-untyped-def]
-    tmp_path: Path, executor: str, sig: signal.Signals, snapshot, reference, *, group: bool = True
+    tmp_path: Path, executor: str, sig: signal.Signals, snapshot, reference, held_run, *, group: bool = True
 ) -> None:
     """``group``: signal the whole process group (a terminal's Ctrl-C); else the coordinator alone, as
-    ``docker compose stop`` signals a container's main process."""
+    ``docker compose stop`` signals a container's main process.
+
+    The run is signalled while a trial is held at the turnstile (tests/cli/conftest.py), and the held trials
+    are released only once the coordinator has said it took the signal: no race with the run's end."""
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    text = SPEC.format(executor=executor, gate=gate)
     path = tmp_path / "c.toml"
-    path.write_text(SPEC.format(executor=executor))
+    path.write_text(text)
     url = f"sqlite:///{tmp_path / 'store.db'}"
-    proc = start(path, url)
-    deadline = time.monotonic() + 120
-    while finished_trials(url) < 30 and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the campaign ended before it could be interrupted"
+    run = held_run(path, url, gate)
+    run.wait_until_held()
     if group:
-        os.killpg(proc.pid, sig)
+        os.killpg(run.proc.pid, sig)
     else:
-        os.kill(proc.pid, sig)
-    _, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], stderr
+        os.kill(run.proc.pid, sig)
+    run.wait_for_line(f"stopping ({sig.name})")
+    run.release()
+    code = run.finish()
+    stderr = run.stderr
+    assert code == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], stderr
     assert f"stopped by {sig.name}" in stderr and f"campaign start {path}" in stderr
     assert 0 < finished_trials(url) < 6 * 6 * 3
     resumed = start(path, url)
     out, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err
     assert "resumed and finished" in out
-    assert snapshot(url) == reference(SPEC.format(executor=executor))
+    assert snapshot(url) == reference(text)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_inline_run_then_resume(sig: signal.Signals, tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
-    interrupt_then_resume(tmp_path, "inline", sig, snapshot, reference)
+def test_interrupt_inline_run_then_resume(
+    sig: signal.Signals, tmp_path: Path, snapshot, reference, held_run
+) -> None:  # type: ignore[no-untyped-def]
+    interrupt_then_resume(tmp_path, "inline", sig, snapshot, reference, held_run)
 
 
 @pytest.mark.ray
-def test_ctrl_c_on_ray_then_resume(tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
-    interrupt_then_resume(tmp_path, "ray", signal.SIGINT, snapshot, reference)
+def test_ctrl_c_on_ray_then_resume(tmp_path: Path, snapshot, reference, held_run) -> None:  # type: ignore[no-untyped-def]
+    interrupt_then_resume(tmp_path, "ray", signal.SIGINT, snapshot, reference, held_run)
 
 
 @pytest.mark.ray
-def test_sigterm_on_ray_stops_cleanly_then_resumes(tmp_path: Path, snapshot, reference) -> None:  # type: ignore[no-untyped-def]
+def test_sigterm_on_ray_stops_cleanly_then_resumes(tmp_path: Path, snapshot, reference, held_run) -> None:  # type: ignore[no-untyped-def]
     """Ray's own SIGTERM handler used to end the coordinator at once (exit 15 or 134, outcomes lost, the
     campaign left "running"); it must stop as it does inline: exit 143, the resume hint, then an exact
     resume."""
-    interrupt_then_resume(tmp_path, "ray", signal.SIGTERM, snapshot, reference, group=False)
+    interrupt_then_resume(tmp_path, "ray", signal.SIGTERM, snapshot, reference, held_run, group=False)

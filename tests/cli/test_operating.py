@@ -5,9 +5,7 @@ name rule wherever a name enters."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -218,29 +216,30 @@ def _trials_done(url: str) -> int:
 
 
 def test_stop_a_running_coordinator_through_the_store(
-    store_url: str, tmp_path: Path, snapshot, reference
+    store_url: str, tmp_path: Path, snapshot, reference, held_run
 ) -> None:  # type: ignore[no-untyped-def]
+    """``campaign stop`` asks through the store; the coordinator's lease keeper sees the request and the run
+    stops as on Ctrl-C. The run is asked while a trial is held at the turnstile (tests/cli/conftest.py) and
+    released once the coordinator said it took the request, so it cannot finish first."""
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    text = SLOW.replace("delay_s = 0.01\n", f'delay_s = 0.01\nhold_dir = "{gate}"\nhold_after = 20\n')
     path = tmp_path / "slow.toml"
-    path.write_text(SLOW)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", store_url],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
+    path.write_text(text)
+    run = held_run(path, store_url, gate)
+    run.wait_until_held()
+    outputs: list[str] = []
+    asking = threading.Thread(
+        target=lambda: outputs.append(cli("stop", "slow", "--wait", "--store", store_url))
     )
-    try:
-        deadline = time.monotonic() + 120
-        while _trials_done(store_url) < 20 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-        assert proc.poll() is None, "the campaign ended before it could be stopped"
-        output = cli("stop", "slow", "--wait", "--store", store_url)
-        assert "stop requested" in output and "slow: stopped" in output
-        _, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, stderr
+    asking.start()
+    run.wait_for_line("stopping (campaign stop (requested by")
+    run.release()
+    returncode = run.finish()
+    asking.join(timeout=120)
+    assert outputs and "stop requested" in outputs[0] and "slow: stopped" in outputs[0], outputs
+    stderr = run.stderr
+    assert returncode == 130, stderr
     assert (
         "stopped by campaign stop (requested by" in stderr and f"Resume with: campaign start {path}" in stderr
     )
@@ -250,4 +249,4 @@ def test_stop_a_running_coordinator_through_the_store(
     assert info.status == "stopped" and info.owner is None and repo.stop_requested(store, info.id) is None
     store.dispose()
     assert "resumed and finished" in cli("start", str(path), "--store", store_url)
-    assert snapshot(store_url) == reference(SLOW)
+    assert snapshot(store_url) == reference(text)

@@ -10,12 +10,20 @@ Each minimises a classic function f over ``dimensions`` parameters ``x0..x{n-1}`
 moves and scales the function. Options add a per-trial sleep (``delay_s``), a per-trial busy loop
 (``busy_s``, CPU-bound work for scaling benchmarks) and a seeded probability of a non-finite result
 (``diverge_probability``) to exercise the failure paths.
+
+A turnstile (``hold_dir``, ``hold_after``) lets a test stop a run at a known point without racing it: each
+trial leaves an ``arrived-*`` file in ``hold_dir`` (a folder that must exist), and a trial that finds more
+than ``hold_after`` of them there leaves a ``held-*`` file too and waits until the folder holds ``release``
+(or its deadline passes: a timeout). The values a trial returns do not depend on it.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
+import uuid
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from workers.tasks.base import Evaluation, Parameter, Task, TaskOptionError, TrialTimeoutError
@@ -45,6 +53,8 @@ class AnalyticTask(Task):
         "busy_s": 0.0,
         "diverge_probability": 0.0,
         "success_below": 1.0e-3,
+        "hold_dir": "",
+        "hold_after": 0,
     }
 
     def __init__(self, name: str, low: float, high: float, base: float) -> None:
@@ -60,6 +70,10 @@ class AnalyticTask(Task):
                 raise TaskOptionError(key, "must not be negative")
         if not 0.0 <= resolved["diverge_probability"] <= 1.0:
             raise TaskOptionError("diverge_probability", "must be within [0, 1]")
+        if resolved["hold_after"] < 0:
+            raise TaskOptionError("hold_after", "must not be negative")
+        if resolved["hold_dir"] and not os.path.isdir(resolved["hold_dir"]):
+            raise TaskOptionError("hold_dir", f"no folder {resolved['hold_dir']!r}")
         return resolved
 
     def resolve_world(self, world: dict[str, Any]) -> dict[str, Any]:
@@ -115,6 +129,8 @@ class AnalyticTask(Task):
             time.sleep(options["delay_s"])
         if options.get("busy_s", 0.0) > 0:
             _spin(options["busy_s"], deadline)
+        if options.get("hold_dir"):
+            _turnstile(Path(options["hold_dir"]), int(options.get("hold_after", 0)), deadline)
         shift, scale = float(world.get("shift", 0.0)), float(world.get("scale", 1.0))
         value = self.value(x - shift if shift != 0.0 else x)
         if scale != 1.0:
@@ -138,6 +154,24 @@ def _spin(seconds: float, deadline: float | None) -> None:
             acc += math.sqrt(i)
         if deadline is not None and time.monotonic() > deadline:
             raise TrialTimeoutError(f"busy loop ran past the {seconds} s deadline")
+
+
+def _turnstile(folder: Path, after: int, deadline: float | None) -> None:
+    """The ``hold_dir`` turnstile (module docstring): pass the first ``after`` arrivals, hold the rest until
+    ``folder / "release"`` exists. Arrivals are counted by the files they leave, so it holds across the
+    processes of one run and across a resume (which, once released, passes at once)."""
+    token = uuid.uuid4().hex
+    (folder / f"arrived-{token}").touch(exist_ok=False)
+    if sum(1 for p in folder.iterdir() if p.name.startswith("arrived-")) <= after:
+        return
+    release = folder / "release"
+    if release.exists():
+        return
+    (folder / f"held-{token}").touch(exist_ok=False)
+    while not release.exists():
+        if deadline is not None and time.monotonic() > deadline:
+            raise TrialTimeoutError(f"held by {folder} past the trial's deadline")
+        time.sleep(0.002)
 
 
 class Sphere(AnalyticTask):
