@@ -16,6 +16,7 @@ import enum
 import math
 import random
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 class State(enum.Enum):
@@ -28,9 +29,10 @@ class State(enum.Enum):
     GET_UP = 7
 
 
-@dataclass(frozen=True)
-class Sighting:
-    """One perceived beacon: bearing in the robot frame (rad, positive = left) and distance (m)."""
+class Sighting(NamedTuple):
+    """One perceived beacon: bearing in the robot frame (rad, positive = left) and distance (m).
+
+    A named tuple, not a frozen dataclass: one is made every cognition tick, at a quarter of the cost."""
 
     bearing: float
     distance: float
@@ -65,6 +67,8 @@ class BeaconPerception:
     def __init__(self, settings: BehaviourSettings, seed: int) -> None:
         self.settings = settings
         self._rng = random.Random(seed)
+        self._gauss = self._rng.gauss
+        self._half_fov = 0.5 * settings.field_of_view
 
     def see(self, x: float, y: float, yaw: float, beacon: tuple[float, float]) -> Sighting | None:
         dx = beacon[0] - x
@@ -73,12 +77,11 @@ class BeaconPerception:
         bearing = math.atan2(dy, dx) - yaw
         bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
         s = self.settings
-        if abs(bearing) > 0.5 * s.field_of_view or distance < s.min_visible_distance:
+        if abs(bearing) > self._half_fov or distance < s.min_visible_distance:
             return None
-        return Sighting(
-            bearing=bearing + self._rng.gauss(0.0, s.bearing_noise),
-            distance=distance * (1.0 + self._rng.gauss(0.0, s.distance_noise)),
-        )
+        gauss = self._gauss  # the bearing's draw first, then the distance's
+        bearing += gauss(0.0, s.bearing_noise)
+        return Sighting(bearing, distance * (1.0 + gauss(0.0, s.distance_noise)))
 
 
 class BeaconBehaviour:
@@ -98,50 +101,49 @@ class BeaconBehaviour:
 
     def update(self, sighting: Sighting | None, dt: float) -> tuple[float, float, float]:
         """One cognition step: from the target's sighting (or None) to the desired (v_fwd, v_strafe,
-        v_turn)."""
+        v_turn). The states are tested most frequent first (walking); each is one branch."""
         s = self.settings
         state = self.state
         v_fwd = 0.0
         v_turn = 0.0
-        if state is State.GET_UP:
-            self.state = State.SEARCH_TARGET
-        elif state in (State.SEARCH_TARGET, State.TURN_TO_OTHER):
-            if sighting is not None:
-                self.state = State.ALIGN_TO_TARGET
-            else:
-                v_turn = -s.search_turn_command
-        elif state is State.ALIGN_TO_TARGET:
+        if state is _WALK:
             if sighting is None:
-                self.state = State.SEARCH_TARGET
-            elif abs(sighting.bearing) <= s.align_tolerance:
-                self.state = State.WALK_TO_TARGET
-                v_fwd = s.forward_command
-            else:
-                v_turn = self._steer(sighting.bearing)
-        elif state is State.WALK_TO_TARGET:
-            if sighting is None:
-                self.state = State.SEARCH_TARGET
+                self.state = _SEARCH
             elif sighting.distance <= s.stop_distance:
-                self.state = State.STOP_AT_TARGET
+                self.state = _STOP
                 self._hold = 0.0
             else:
                 v_fwd = s.forward_command
-                v_turn = self._steer(sighting.bearing)
-        elif state is State.STOP_AT_TARGET:
+                v_turn = max(-s.max_turn_command, min(s.max_turn_command, -s.turn_gain * sighting.bearing))
+        elif state is _SEARCH or state is _TURN:
+            if sighting is not None:
+                self.state = _ALIGN
+            else:
+                v_turn = -s.search_turn_command
+        elif state is _ALIGN:
+            if sighting is None:
+                self.state = _SEARCH
+            elif abs(sighting.bearing) <= s.align_tolerance:
+                self.state = _WALK
+                v_fwd = s.forward_command
+            else:
+                v_turn = max(-s.max_turn_command, min(s.max_turn_command, -s.turn_gain * sighting.bearing))
+        elif state is _STOP:
             self._hold += dt
             if self._hold >= s.stop_hold_s:
-                self.state = State.SWITCH_TARGET
-        elif state is State.SWITCH_TARGET:
+                self.state = _SWITCH
+        elif state is _SWITCH:
             self.arrivals += 1
             self.target = 1 - self.target
-            self.state = State.TURN_TO_OTHER
+            self.state = _TURN
+        elif state is _GET_UP:
+            self.state = _SEARCH
         self.command = (v_fwd, 0.0, v_turn)
         return self.command
 
-    def _steer(self, bearing: float) -> float:
-        s = self.settings
-        turn = -s.turn_gain * bearing
-        return max(-s.max_turn_command, min(s.max_turn_command, turn))
+
+#: The states as module constants (a global read instead of the enum class's attribute lookup).
+_SEARCH, _ALIGN, _WALK, _STOP, _SWITCH, _TURN, _GET_UP = State
 
 
 class CommandRamp:
@@ -158,15 +160,35 @@ class CommandRamp:
         self.v_fwd = self.v_strafe = self.v_turn = 0.0
 
     def step(self, goal: tuple[float, float, float]) -> tuple[float, float, float]:
-        self.v_fwd = _towards(self.v_fwd, goal[0], self._max_fwd)
-        self.v_strafe = _towards(self.v_strafe, goal[1], self._max_fwd)
-        self.v_turn = _towards(self.v_turn, goal[2], self._max_turn)
-        return self.v_fwd, self.v_strafe, self.v_turn
+        return self.steps(goal, 1)[0]
 
-
-def _towards(value: float, goal: float, step: float) -> float:
-    if goal > value + step:
-        return value + step
-    if goal < value - step:
-        return value - step
-    return goal
+    def steps(self, goal: tuple[float, float, float], count: int) -> list[tuple[float, float, float]]:
+        """The commands of the next ``count`` motion steps towards ``goal`` (one cognition tick's, at once:
+        the goal holds for the tick, and one call costs the interpreter less than ``count``)."""
+        goal_fwd, goal_strafe, goal_turn = goal
+        max_fwd, max_turn = self._max_fwd, self._max_turn
+        v_fwd, v_strafe, v_turn = self.v_fwd, self.v_strafe, self.v_turn
+        out = []
+        for _ in range(count):
+            # each component moved towards its goal by at most its rate
+            if goal_fwd > v_fwd + max_fwd:
+                v_fwd = v_fwd + max_fwd
+            elif goal_fwd < v_fwd - max_fwd:
+                v_fwd = v_fwd - max_fwd
+            else:
+                v_fwd = goal_fwd
+            if goal_strafe > v_strafe + max_fwd:
+                v_strafe = v_strafe + max_fwd
+            elif goal_strafe < v_strafe - max_fwd:
+                v_strafe = v_strafe - max_fwd
+            else:
+                v_strafe = goal_strafe
+            if goal_turn > v_turn + max_turn:
+                v_turn = v_turn + max_turn
+            elif goal_turn < v_turn - max_turn:
+                v_turn = v_turn - max_turn
+            else:
+                v_turn = goal_turn
+            out.append((v_fwd, v_strafe, v_turn))
+        self.v_fwd, self.v_strafe, self.v_turn = v_fwd, v_strafe, v_turn
+        return out

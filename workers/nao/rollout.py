@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import operator
 import random
+import struct
 import time
 from collections import deque
 from typing import Any
@@ -30,9 +31,12 @@ from workers.nao.constants import (
 )
 from workers.nao.fitness import eq20, path_progress, task_speed
 from workers.nao.walk import ACTUATOR_NAMES, WalkEngine, WalkParameters, halt_pose
-from workers.physics import check_health, warning_counts
-from workers.servo import ServoBank, tick_setpoints
+from workers.physics import DIVERGENCE_WARNINGS, check_health, warning_counts
+from workers.servo import ServoBank
 from workers.tasks.base import Evaluation, Observer, TrialTimeoutError
+
+WALK = State.WALK_TO_TARGET
+STOP = State.STOP_AT_TARGET
 
 
 class BeaconTrial:
@@ -78,6 +82,10 @@ class BeaconTrial:
         if tuple(names) != ACTUATOR_NAMES:
             raise RuntimeError(f"actuator order {names} differs from the walk's {ACTUATOR_NAMES}")
         self._qadr = [model.jnt_qposadr[model.actuator_trnid[i, 0]] for i in range(model.nu)]
+        #: The trial's read of qpos (base position, then the actuated joints in actuator order) and write of
+        #: ctrl.
+        self._read_state = struct.Struct(_gather_format([0, 1, 2, *(int(a) for a in self._qadr)])).unpack_from
+        self._write_ctrl = struct.Struct(f"={model.nu}d").pack_into
         #: The leg servos (workers/servo.py): each motion tick's targets become setpoints from the measured q.
         self.bank = ServoBank.from_model(model)
         if self.bank.overshooting(model):
@@ -122,9 +130,9 @@ class BeaconTrial:
         return 0.5 * float(left[0] + right[0]), 0.5 * float(left[1] + right[1]), yaw
 
     def pose(self) -> tuple[float, float, float]:
-        q = self.data.qpos
-        yaw = math.atan2(2.0 * (q[3] * q[6] + q[4] * q[5]), 1.0 - 2.0 * (q[5] * q[5] + q[6] * q[6]))
-        return float(q[0]), float(q[1]), yaw
+        x, y, _, qw, qx, qy, qz = _read_pose(self.data.qpos)
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        return x, y, yaw
 
     def run(
         self,
@@ -168,13 +176,20 @@ class BeaconTrial:
         straight_time = 0.0
         straight_progress = 0.0
         distance = math.hypot(d.qpos[0] - goal_x, d.qpos[1] - goal_y)
-        xmat = d.xmat
-        qpos = d.qpos
-        ctrl = d.ctrl
-        engine_step = self.engine.step
-        ramp_step = self.ramp.step
+        # The state read and the setpoints written as plain floats straight from and to MjData's buffers
+        # (struct on memoryviews: a third of numpy's cost for a dozen numbers, and the same doubles).
+        qbuf = memoryview(d.qpos)
+        cbuf = memoryview(d.ctrl)
+        upright = memoryview(d.xmat).cast("B").cast("d")
+        read_state = self._read_state
+        read_pose = _read_pose
+        write_ctrl = self._write_ctrl
+        setpoints = _setpoints
+        uprightness = 9 * self._torso + 8  # the torso's z axis, its vertical component (xmat[torso, 8])
+        engine_steps = self.engine.steps
+        ramp_steps = self.ramp.steps
+        mj_step = mujoco.mj_step
         substeps = self.substeps
-        torso = self._torso
         ticks_per_chunk = max(1, round(HEALTH_CHUNK_S / tick_dt))
         tick = 0
         # Control latency: the targets reach the motors ``delay`` motion steps after the walk computed them;
@@ -182,19 +197,21 @@ class BeaconTrial:
         delay = self.perturbation.latency_steps
         pending: deque[list[float]] = deque([list(self.halt)] * delay)
         yaw_noise = self.perturbation.getup_yaw_noise
-        band = self._band.tolist()
-        joint_positions = operator.itemgetter(*[int(adr) for adr in self._qadr])
+        band = tuple(self._band.tolist())
         behaviour = self.behaviour
+        see = self.perception.see
         stop_success = self.stop_success_distance
+        healthy = _HealthCheck(d, before)
         while elapsed < time_limit and not (success and end_on_arrival):
-            x, y, yaw = self.pose()
-            was_walking = behaviour.state is State.WALK_TO_TARGET
-            sighting = self.perception.see(x, y, yaw, BEACONS[behaviour.target])
+            x, y, _, qw, qx, qy, qz = read_pose(qbuf)  # self.pose(), inline
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            was_walking = behaviour.state is WALK
+            sighting = see(x, y, yaw, BEACONS[behaviour.target])
             goal = behaviour.update(sighting, tick_dt)
             if (
                 was_walking
                 and not success
-                and behaviour.state is State.STOP_AT_TARGET
+                and behaviour.state is STOP
                 and behaviour.target == 1
                 and behaviour.arrivals == 0
                 and distance <= stop_success
@@ -204,42 +221,43 @@ class BeaconTrial:
                 arrival_time = elapsed
                 if end_on_arrival:
                     break
-            straight = behaviour.state is State.WALK_TO_TARGET
+            straight = behaviour.state is WALK
             if probe is not None:
                 probe.walking = straight and not success
             tick_start_distance = distance
             tick_time = 0.0
             fell = False
-            qs = qpos.tolist()  # the state as plain floats, refreshed after every physics step below
-            for _ in range(motion_per_tick):
-                v_fwd, v_strafe, v_turn = ramp_step(goal)
-                if delay:
-                    pending.append(engine_step(v_fwd, v_strafe, v_turn))
-                    targets = pending.popleft()
-                else:
-                    targets = engine_step(v_fwd, v_strafe, v_turn)
+            # The walk's targets for the whole cognition tick at once: the behaviour's goal holds for the
+            # tick, and nothing of the walk depends on the physics (a fall ends the tick and resets both).
+            block = engine_steps(ramp_steps(goal, motion_per_tick))
+            if delay:
+                for k, targets in enumerate(block):
+                    pending.append(targets)
+                    block[k] = pending.popleft()
+            state = read_state(qbuf)  # (x, y, z, the actuated joints), refreshed after every physics step
+            for targets in block:
                 # The servo law's closed-loop setpoints from the measured joint positions (workers/servo.py).
-                ctrl[:] = tick_setpoints(targets, joint_positions(qs), band)
+                write_ctrl(cbuf, 0, *setpoints(targets, state, band))
                 if record is not None:
-                    record.append(ctrl.copy())
+                    record.append(d.ctrl.copy())
                 if probe is None:
-                    mujoco.mj_step(m, d, substeps)
+                    mj_step(m, d, substeps)
                 else:
                     for _ in range(substeps):
-                        mujoco.mj_step(m, d)
+                        mj_step(m, d)
                         probe(m, d)
                 if observer is not None:
                     observer(m, d)
                 tick_time += MOTION_DT
-                qs = qpos.tolist()
+                state = read_state(qbuf)
                 if not success:
-                    distance = math.hypot(qs[0] - goal_x, qs[1] - goal_y)
+                    distance = math.hypot(state[0] - goal_x, state[1] - goal_y)
                     if distance <= 1.0:
                         success = True
                         arrival_time = elapsed + tick_time
                         if end_on_arrival:
                             break
-                if qs[2] < FALLEN_HEIGHT or xmat[torso, 8] < FALLEN_UPRIGHTNESS:
+                if state[2] < FALLEN_HEIGHT or upright[uprightness] < FALLEN_UPRIGHTNESS:
                     fell = True
                     break
             elapsed += tick_time
@@ -248,7 +266,7 @@ class BeaconTrial:
                 straight_progress += tick_start_distance - distance
             tick += 1
             if fell or tick % ticks_per_chunk == 0:
-                check_health(d, before)
+                healthy()
             if fell:
                 self.falls += 1
                 x, y, yaw = self.supervisor_pose()
@@ -262,7 +280,7 @@ class BeaconTrial:
                 self.behaviour.fallen()
                 elapsed += getup
                 if not success:
-                    distance = math.hypot(qpos[0] - goal_x, qpos[1] - goal_y)
+                    distance = math.hypot(d.qpos[0] - goal_x, d.qpos[1] - goal_y)
             if deadline is not None and time.monotonic() > deadline:
                 raise TrialTimeoutError(f"nao.beacon_walk ran past its deadline at t={d.time:.1f} s")
         check_health(d, before)
@@ -284,3 +302,61 @@ class BeaconTrial:
             },
             sim_seconds=float(d.time),
         )
+
+
+#: The free joint's position and quaternion (qpos[0:7]) as plain floats.
+_read_pose = struct.Struct("=7d").unpack_from
+
+
+def _gather_format(indices: list[int]) -> str:
+    """The struct format that reads the doubles at ``indices`` (increasing) of an array, in that order."""
+    if any(b <= a for a, b in zip(indices, indices[1:], strict=False)) or indices[0] < 0:
+        raise RuntimeError(f"the actuated joints' qpos addresses {indices} are not increasing")
+    parts, position = ["="], 0
+    for index in indices:
+        parts.append(f"{8 * (index - position)}xd" if index > position else "d")
+        position = index + 1
+    return "".join(parts)
+
+
+def _setpoints(targets: list[float], state: tuple[float, ...], bands: tuple[float, ...]) -> tuple[float, ...]:
+    """``workers.servo.tick_setpoints`` for the Nao's 11 servos, written out (a third of the generic form's
+    cost); ``state`` is (x, y, z, then the joint positions in actuator order), as the trial reads it."""
+    t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10 = targets
+    _, _, _, q0, q1, q2, q3, q4, q5, q6, q7, q8, q9, q10 = state
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = bands
+    return (
+        q0 + b0 if t0 - q0 > b0 else (q0 - b0 if q0 - t0 > b0 else t0),
+        q1 + b1 if t1 - q1 > b1 else (q1 - b1 if q1 - t1 > b1 else t1),
+        q2 + b2 if t2 - q2 > b2 else (q2 - b2 if q2 - t2 > b2 else t2),
+        q3 + b3 if t3 - q3 > b3 else (q3 - b3 if q3 - t3 > b3 else t3),
+        q4 + b4 if t4 - q4 > b4 else (q4 - b4 if q4 - t4 > b4 else t4),
+        q5 + b5 if t5 - q5 > b5 else (q5 - b5 if q5 - t5 > b5 else t5),
+        q6 + b6 if t6 - q6 > b6 else (q6 - b6 if q6 - t6 > b6 else t6),
+        q7 + b7 if t7 - q7 > b7 else (q7 - b7 if q7 - t7 > b7 else t7),
+        q8 + b8 if t8 - q8 > b8 else (q8 - b8 if q8 - t8 > b8 else t8),
+        q9 + b9 if t9 - q9 > b9 else (q9 - b9 if q9 - t9 > b9 else t9),
+        q10 + b10 if t10 - q10 > b10 else (q10 - b10 if q10 - t10 > b10 else t10),
+    )
+
+
+class _HealthCheck:
+    """``check_health(data, before)`` at a fraction of its cost, for the trial's checks every chunk: the
+    divergence counters read from the data's live array of warning counts, the state's finiteness from one
+    sum (a NaN or infinity anywhere makes it non-finite). Only when either looks wrong does ``check_health``
+    itself run, which raises its error or, for a sum that merely overflowed, finds nothing."""
+
+    def __init__(self, data: mujoco.MjData, before: tuple[int, ...]) -> None:
+        self.data = data
+        self.before = before
+        self._numbers = data.warning.number
+        self._counts = operator.itemgetter(*(int(w) for w in DIVERGENCE_WARNINGS))
+        self._qpos = data.qpos
+        self._qvel = data.qvel
+
+    def __call__(self) -> None:
+        d = self.data
+        if self._counts(self._numbers.tolist()) != self.before or not math.isfinite(
+            sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + d.time
+        ):
+            check_health(d, self.before)

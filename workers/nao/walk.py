@@ -52,11 +52,14 @@ Interpretations where the printed equations are ambiguous (each also stated next
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import astuple, dataclass, fields
 
+PI = math.pi
 TWO_PI = 2.0 * math.pi
 HALF_PI = 0.5 * math.pi
 QUARTER_PI = 0.25 * math.pi
+_sin, _cos, _acos = math.sin, math.cos, math.acos
 
 LEFT = -1
 RIGHT = 1
@@ -311,9 +314,17 @@ def joint_targets_static(p: WalkParameters) -> list[float]:
 class WalkEngine:
     """The motion thread: advances the central clock at the motion rate and emits motor targets.
 
-    ``step`` is the hot path (100 Hz, every trial): the same Eqs. 1-19 as ``joint_targets`` with the
-    parameter-only factors computed once and both legs unrolled in scalar ``math``; a test holds the two
-    equal.
+    ``steps`` is the hot path (100 Hz, every trial, beside physics of about 60 us per motion step): the same
+    Eqs. 1-19 as ``joint_targets`` (a test holds the two within 1e-12: the reference factors some terms
+    differently), and bit for bit the engine that recorded every stored Nao trial (tests/nao pins its
+    outputs, test_nao_fast_paths.py, and the trial's trajectory, test_nao_trajectory_pin.py). One loop of
+    plain floats, because in CPython the cost is the interpreter's, not the arithmetic's. So: the
+    parameter-only factors are computed once and unpacked into locals once per call; both legs and the 11
+    clips are written out (no calls, no inner loops, no intermediate lists); the speed-only amplitudes of
+    Eqs. 2, 4 and 13 are computed only when the command changes (the command ramp holds it most of the time);
+    the turn-side leg's clock is the leg's own (Eq. 5 reads the same wrapped phase); and ``steps`` takes a
+    cognition tick's whole command sequence at once, so that the interpreter runs this code once per tick of
+    the behaviour with its caches warm, not once per motion step after the physics has evicted it.
     """
 
     START_PHASE = -HALF_PI
@@ -330,91 +341,152 @@ class WalkEngine:
         self.params = params
         self.motion_dt = motion_dt
         self.phase = self.START_PHASE
-        self._dphi = TWO_PI * params.frequency * motion_dt
-        self._k_short = TWO_PI / (math.pi - 2.0 * params.short_phase)  # Eq. 3
-        self._k_yaw = HALF_PI / (2.0 * params.swing_phase - math.pi)  # Eq. 5
-        self._yaw_offset = 2.0 * params.swing_phase
-        self._swing_offset = HALF_PI + params.swing_phase  # Eq. 6
-        self._b = swing_slope(params)  # Eq. 9
-        self._k_load = TWO_PI / params.load_phase  # Eq. 12
-        self._n_scale = 1.0 - params.n_min
-        self._ranges = JOINT_RANGES
+        p = params
+        self._constants = (
+            TWO_PI * p.frequency * motion_dt,  # the clock's advance per motion period
+            TWO_PI / (math.pi - 2.0 * p.short_phase),  # Eq. 3
+            TWO_PI / p.load_phase,  # Eq. 12
+            p.swing_speed,  # Eq. 6
+            HALF_PI + p.swing_phase,  # Eq. 6
+            swing_slope(p),  # Eq. 9
+            p.n_max,  # Eq. 17
+            1.0 - p.n_min,  # Eq. 17
+            HALF_PI / (2.0 * p.swing_phase - math.pi),  # Eq. 5
+            2.0 * p.swing_phase,  # Eq. 5
+        )
+        #: Eq. 2's, 4's and 13's parameters.
+        self._gains = (
+            p.shift_constant,
+            p.shift_forward_gain,
+            p.shift_strafe_gain,
+            p.shift_turn_gain,
+            p.short_constant,
+            p.load_constant,
+        )
+        #: The joint ranges in one flat tuple (low, high of each actuator).
+        self._ranges = tuple(bound for pair in JOINT_RANGES for bound in pair)
+        #: The command the amplitudes below were computed for (none yet: no command equals the empty tuple).
+        self._command: tuple[float, ...] = ()
+        #: Eqs. 2, 4, 13: a_shift, the shortening's and the loading's amplitude at ``_command``.
+        self._amplitudes = (0.0, 0.0, 0.0)
 
     def reset(self) -> None:
         self.phase = self.START_PHASE
 
     def step(self, v_fwd: float, v_strafe: float, v_turn: float) -> list[float]:
         """Advance the central clock by one motion period and return the clipped motor targets."""
-        phase = (self.phase + self._dphi + math.pi) % TWO_PI - math.pi
-        self.phase = phase
-        p = self.params
-        a_shift = (  # Eq. 2
-            p.shift_constant
-            + p.shift_forward_gain * abs(v_fwd)
-            + p.shift_strafe_gain * abs(v_strafe)
-            + p.shift_turn_gain * abs(v_turn)
-        )
-        short_amp = p.short_constant + math.sqrt(v_fwd * v_fwd + v_strafe * v_strafe)  # Eq. 4
-        load_amp = p.load_constant + 0.5 * (1.0 - math.cos(abs(v_fwd)))  # Eq. 13
-        if v_turn == 0.0:
-            q = 0.0
-        else:  # Eqs. 5, 7 for the turn-side leg (interpretation 8); its offset (sign + lid) pi/4 is zero.
-            lid = LEFT if v_turn > 0.0 else RIGHT
-            phi = (phase + lid * HALF_PI + math.pi) % TWO_PI - math.pi
-            arg = (self._yaw_offset + phi + math.pi) % TWO_PI - math.pi
-            q = abs(v_turn) * math.cos(self._k_yaw * arg)
-        left = self._leg(phase - HALF_PI, LEFT, a_shift, short_amp, load_amp, v_fwd, v_strafe, -q)
-        right = self._leg(phase + HALF_PI, RIGHT, a_shift, short_amp, load_amp, v_fwd, v_strafe, q)
-        targets = [q, *left, *right]
-        # clipped to the joint ranges (conditional expressions: a third of min/max's cost at 100 Hz)
-        return [
-            low if value < low else (high if value > high else value)  # noqa: FURB136 - min() is slower here
-            for value, (low, high) in zip(targets, self._ranges, strict=True)
-        ]
+        return self.steps(((v_fwd, v_strafe, v_turn),))[0]
 
-    def _leg(
-        self,
-        phi: float,
-        lid: int,
-        a_shift: float,
-        short_amp: float,
-        load_amp: float,
-        v_fwd: float,
-        v_strafe: float,
-        yaw: float,
-    ) -> tuple[float, float, float, float, float]:
-        """Eqs. 1, 3-4, 6, 8, 10-19 for one leg; ``yaw`` is the yaw the coupled joint gives this leg."""
-        pi = math.pi
-        phi = (phi + pi) % TWO_PI - pi
-        theta_shift = lid * a_shift * math.sin(phi)  # Eq. 1
-        gamma = 0.0
-        phi_short = self._k_short * ((phi + HALF_PI + pi) % TWO_PI - pi)  # Eq. 3
-        if -pi <= phi_short < pi:
-            gamma -= short_amp * (math.cos(phi_short) + 1.0)  # Eq. 4
-        phi_load = self._k_load * phi + pi  # Eq. 12
-        if -pi <= phi_load < pi:
-            gamma -= load_amp * (math.cos(phi_load) + 1.0)  # Eq. 13
-        phi_swing = self.params.swing_speed * ((phi + self._swing_offset + pi) % TWO_PI - pi)  # Eq. 6
-        if -HALF_PI <= phi_swing < HALF_PI:  # Eq. 8
-            theta_swing = math.sin(phi_swing)
-        elif phi_swing >= HALF_PI:
-            theta_swing = self._b * (phi_swing - HALF_PI) + 1.0
-        else:
-            theta_swing = self._b * (phi_swing + HALF_PI) - 1.0
-        roll = -v_strafe * theta_swing + theta_shift  # Eqs. 10, 14
-        pitch = v_fwd * theta_swing  # Eqs. 11, 15
-        n = self.params.n_max + self._n_scale * gamma  # knee rule, Eq. 17
-        n = -1.0 if n < -1.0 else (1.0 if n > 1.0 else n)  # noqa: FURB136 - min() is slower here
-        half = math.acos(n)  # -theta_knee / 2
-        if yaw == 0.0:
-            c, s = 1.0, 0.0
-        else:
-            c, s = math.cos(yaw), math.sin(yaw)
-        # Eqs. 18-19, then the paper's pitch signs to the Aldebaran/MuJoCo ones.
-        return (
-            roll - s * half,
-            -(pitch + c * half),
-            2.0 * half,
-            -(half + s * roll - c * pitch),
-            -c * roll - s * pitch,
-        )
+    def steps(self, commands: Iterable[tuple[float, float, float]]) -> list[list[float]]:
+        """``step`` for each command (v_fwd, v_strafe, v_turn) in turn: one list of clipped targets each."""
+        dphi, k_short, k_load, c_swing, swing_offset, b, n_max, n_scale, k_yaw, yaw_offset = self._constants
+        (lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3, lo4, hi4, lo5, hi5,
+         lo6, hi6, lo7, hi7, lo8, hi8, lo9, hi9, lo10, hi10) = self._ranges  # fmt: skip
+        # the module's functions and constants as locals: the loop's most frequent reads
+        sin, cos, acos = _sin, _cos, _acos
+        pi, two_pi, half_pi, neg_pi, neg_half_pi = PI, TWO_PI, HALF_PI, -PI, -HALF_PI
+        phase = self.phase
+        last = self._command
+        a_shift, short_amp, load_amp = self._amplitudes
+        out = []
+        for command in commands:
+            v_fwd, v_strafe, v_turn = command
+            phase = (phase + dphi + pi) % two_pi - pi
+            if command != last:  # 0.0 == -0.0 here, and the amplitudes read only |v|
+                c_shift, c_fwd, c_strafe, c_turn, c_short, c_load = self._gains
+                a_shift = (
+                    c_shift + c_fwd * abs(v_fwd) + c_strafe * abs(v_strafe) + c_turn * abs(v_turn)
+                )  # Eq. 2
+                short_amp = c_short + math.sqrt(v_fwd * v_fwd + v_strafe * v_strafe)  # Eq. 4
+                load_amp = c_load + 0.5 * (1.0 - cos(abs(v_fwd)))  # Eq. 13
+                last = command
+            phi_l = (phase - half_pi + pi) % two_pi - pi  # the leg clocks
+            phi_r = (phase + half_pi + pi) % two_pi - pi
+            if v_turn == 0.0:
+                q = 0.0
+            else:  # Eqs. 5, 7 for the turn-side leg (interpretation 8); its offset (sign + lid) pi/4 is zero.
+                arg = (yaw_offset + (phi_l if v_turn > 0.0 else phi_r) + pi) % two_pi - pi
+                q = abs(v_turn) * cos(k_yaw * arg)
+            # the yaw each leg gets from the coupled joint: -q left, +q right
+            if q == 0.0:
+                c_l = c_r = 1.0
+                s_l = s_r = 0.0
+            else:
+                c_l, s_l = cos(-q), sin(-q)
+                c_r, s_r = cos(q), sin(q)
+
+            # The left leg (lid = -1): Eqs. 1, 3-4, 6, 8, 10-19.
+            shift = -a_shift * sin(phi_l)  # Eq. 1
+            gamma = 0.0
+            phi_short = k_short * ((phi_l + half_pi + pi) % two_pi - pi)  # Eq. 3
+            if neg_pi <= phi_short < pi:
+                gamma -= short_amp * (cos(phi_short) + 1.0)  # Eq. 4
+            phi_load = k_load * phi_l + pi  # Eq. 12
+            if neg_pi <= phi_load < pi:
+                gamma -= load_amp * (cos(phi_load) + 1.0)  # Eq. 13
+            phi_swing = c_swing * ((phi_l + swing_offset + pi) % two_pi - pi)  # Eq. 6
+            if neg_half_pi <= phi_swing < half_pi:  # Eq. 8
+                swing = sin(phi_swing)
+            elif phi_swing >= half_pi:
+                swing = b * (phi_swing - half_pi) + 1.0
+            else:
+                swing = b * (phi_swing + half_pi) - 1.0
+            roll = -v_strafe * swing + shift  # Eqs. 10, 14
+            pitch = v_fwd * swing  # Eqs. 11, 15
+            n = n_max + n_scale * gamma  # knee rule, Eq. 17
+            n = -1.0 if n < -1.0 else (1.0 if n > 1.0 else n)
+            half = acos(n)  # -theta_knee / 2
+            # Eqs. 18-19, then the paper's pitch signs to the Aldebaran/MuJoCo ones.
+            t1 = roll - s_l * half
+            t2 = -(pitch + c_l * half)
+            t3 = 2.0 * half
+            t4 = -(half + s_l * roll - c_l * pitch)
+            t5 = -c_l * roll - s_l * pitch
+
+            # The right leg (lid = +1), the same.
+            shift = a_shift * sin(phi_r)
+            gamma = 0.0
+            phi_short = k_short * ((phi_r + half_pi + pi) % two_pi - pi)
+            if neg_pi <= phi_short < pi:
+                gamma -= short_amp * (cos(phi_short) + 1.0)
+            phi_load = k_load * phi_r + pi
+            if neg_pi <= phi_load < pi:
+                gamma -= load_amp * (cos(phi_load) + 1.0)
+            phi_swing = c_swing * ((phi_r + swing_offset + pi) % two_pi - pi)
+            if neg_half_pi <= phi_swing < half_pi:
+                swing = sin(phi_swing)
+            elif phi_swing >= half_pi:
+                swing = b * (phi_swing - half_pi) + 1.0
+            else:
+                swing = b * (phi_swing + half_pi) - 1.0
+            roll = -v_strafe * swing + shift
+            pitch = v_fwd * swing
+            n = n_max + n_scale * gamma
+            n = -1.0 if n < -1.0 else (1.0 if n > 1.0 else n)
+            half = acos(n)
+            t6 = roll - s_r * half
+            t7 = -(pitch + c_r * half)
+            t8 = 2.0 * half
+            t9 = -(half + s_r * roll - c_r * pitch)
+            t10 = -c_r * roll - s_r * pitch
+
+            # Clipped to the joint ranges (the real joint stops; the base set stays inside without clipping).
+            out.append(
+                [
+                    lo0 if q < lo0 else (hi0 if q > hi0 else q),
+                    lo1 if t1 < lo1 else (hi1 if t1 > hi1 else t1),
+                    lo2 if t2 < lo2 else (hi2 if t2 > hi2 else t2),
+                    lo3 if t3 < lo3 else (hi3 if t3 > hi3 else t3),
+                    lo4 if t4 < lo4 else (hi4 if t4 > hi4 else t4),
+                    lo5 if t5 < lo5 else (hi5 if t5 > hi5 else t5),
+                    lo6 if t6 < lo6 else (hi6 if t6 > hi6 else t6),
+                    lo7 if t7 < lo7 else (hi7 if t7 > hi7 else t7),
+                    lo8 if t8 < lo8 else (hi8 if t8 > hi8 else t8),
+                    lo9 if t9 < lo9 else (hi9 if t9 > hi9 else t9),
+                    lo10 if t10 < lo10 else (hi10 if t10 > hi10 else t10),
+                ]
+            )
+        self.phase = phase
+        self._command = last
+        self._amplitudes = (a_shift, short_amp, load_amp)
+        return out
