@@ -2,6 +2,7 @@
 
     python -m bench.runner_overhead                 # all three scenarios, 2 workers
     python -m bench.runner_overhead --only trivial  # one of: sleep, trivial, cpu
+    python -m bench.runner_overhead --mode campaign --only nao_smoke   # whole campaigns
 
 Scenarios (issue 4, "Measure"):
 
@@ -14,6 +15,12 @@ Scenarios (issue 4, "Measure"):
 Each scenario is measured through a *mode*: ``executor`` times ``RayExecutor.run`` alone, with its actors
 already up (a campaign pays the actor start once; it is printed separately); ``loop`` (``--mode loop``)
 times the same trials as a whole campaign through the coordinator, the SQLite store and the executor.
+
+``campaign`` (``--mode campaign``) is what the two cannot see, because they leave ``ray.init`` out and
+their trials sleep: whole campaigns of real, CPU-bound MuJoCo trials (``nao_smoke``, ``cheetah64``,
+``table2``), Ray's start included, against ``multiprocessing.Pool`` over the same trials and against their
+bare physics replayed (``bench/campaign_overhead.py``, which takes ``--rounds``, ``--ray fresh|kept|both``
+and ``--replay-sample``).
 
 The machine is noisy (10-40 % between passes): compare the ratios printed in one run, not absolute times.
 """
@@ -174,12 +181,29 @@ SCENARIOS = {"sleep": scenario_sleep, "trivial": scenario_trivial, "cpu": scenar
 
 
 def main() -> None:
+    from bench import campaign_overhead
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=sorted(SCENARIOS), action="append", help="repeatable")
+    parser.add_argument(
+        "--only",
+        choices=sorted([*SCENARIOS, *campaign_overhead.SCENARIOS]),
+        action="append",
+        help="repeatable",
+    )
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--mode", choices=sorted(MODES), default="executor")
+    parser.add_argument("--mode", choices=sorted([*MODES, "campaign"]), default="executor")
     parser.add_argument("--scale", type=float, default=1.0, help="multiply the number of trials")
-    args = parser.parse_args()
+    args, rest = parser.parse_known_args()
+    campaign_mode = args.mode == "campaign"
+    wrong = [n for n in args.only or () if (n in campaign_overhead.SCENARIOS) != campaign_mode]
+    if wrong:
+        parser.error(f"--only {wrong[0]} is not a scenario of --mode {args.mode}")
+    if campaign_mode:
+        only = [f"--only={name}" for name in args.only or ()]
+        campaign_overhead.main([*only, f"--workers={args.workers}", *rest])
+        return
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
 
     import ray
 

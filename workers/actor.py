@@ -7,6 +7,7 @@ process by ``get_task``, so only the first trial of a task in a worker pays for 
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 
@@ -18,8 +19,24 @@ class TrialWorker:
     """Runs trials in the process it lives in; every method is safe to call remotely."""
 
     def pid(self) -> int:
-        """This worker's process id: the executor's readiness probe, and a handle for crash tests."""
+        """This worker's process id: a handle for crash tests."""
         return os.getpid()
+
+    def ready(self, niceness: int | None = None) -> tuple[int, int]:
+        """The executor's readiness probe: this worker's process id and its niceness, after bringing the
+        niceness down to ``niceness`` where it is higher and the system permits.
+
+        Ray renices its workers by +15 unless its ``worker_niceness`` says otherwise; lowering a niceness
+        needs CAP_SYS_NICE (or an RLIMIT_NICE that allows it), so a worker of an ordinary user's Ray may stay
+        where it is (the executor then says so). On Linux a niceness belongs to a thread: this one runs the
+        actor's calls, the trials included.
+        """
+        now = os.getpriority(os.PRIO_PROCESS, 0)
+        if niceness is not None and now > niceness:
+            with contextlib.suppress(OSError):
+                os.setpriority(os.PRIO_PROCESS, 0, niceness)
+            now = os.getpriority(os.PRIO_PROCESS, 0)
+        return os.getpid(), now
 
     def run_batch(self, specs: Sequence[TrialSpec]) -> list[TrialOutcome]:
         """Run the trials one after another, in order; ``run_trial`` never raises, so neither does this."""

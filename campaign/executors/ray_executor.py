@@ -3,10 +3,23 @@
 Design, in the order a trial meets it:
 
 * **Ray itself.** Join the cluster named by ``address`` or ``RAY_ADDRESS``; reuse an instance this process
-  already initialised (a test session's); otherwise start a local one sized to ``workers`` (default: the
-  machine's CPUs), without the dashboard and with Ray's logging kept out of the terminal unless ``verbose``
-  (its own log level, the workers' output, and the raylet messages its driver prints, which go to this
-  module's logger instead). ``close`` shuts down only what this executor started or joined.
+  already initialised (a test session's); else join a Ray kept running on this machine (``ray start
+  --head``: the address its ``ray_current_cluster`` file names, if that address answers); otherwise start a
+  local one sized to ``workers`` (default: the machine's CPUs). ``address = "local"`` always starts one. Which
+  it did is said once it is up (``report``: the campaign's log line) and kept in ``ray_origin``. An instance
+  it starts runs only what a campaign uses (``OWN_SYSTEM_CONFIG``: no dashboard, no metrics, no usage
+  statistics; workers at the driver's priority, not Ray's nice 15), with Ray's logging kept out of the
+  terminal unless ``verbose`` (its own log level, the workers' output, and the raylet messages its driver
+  prints, which go to this module's logger instead). ``close`` shuts down only what this executor started,
+  and only disconnects from what it joined.
+* **Starting early.** ``prepare`` starts Ray and the actors on a thread of their own, so that Ray's start
+  (seconds) overlaps the coordinator's own (the campaign's preparation, its lease, writing the first
+  generation); ``run`` waits for it, and puts the coordinator's SIGINT/SIGTERM handlers back (``_init_ray``).
+* **Priority.** Ray renices its workers to +15 unless its ``worker_niceness`` says otherwise, which leaves
+  the trials the CPU that nothing else wants (on a laptop, whatever else runs; on a shared machine, every
+  other user). Each actor's readiness probe brings its niceness down to the driver's where the system
+  permits (``workers.actor.TrialWorker.ready``: lowering it needs CAP_SYS_NICE, or an RLIMIT_NICE that
+  allows it), on a Ray of this machine only; a worker left niced is said once, with the fix.
 * **Actors.** One ``workers.actor.TrialWorker`` per worker, one CPU each, spread over the nodes. They live
   for the executor's lifetime, so tasks keep their loaded models between generations. An actor gets work
   only once it has answered a readiness probe, so a replacement that cannot be placed (its node was removed
@@ -45,6 +58,8 @@ import logging
 import math
 import os
 import signal
+import socket
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -71,6 +86,17 @@ STARTUP_WARNING_S = 30.0
 #: killer, a crashed node) or a cluster left without CPUs would otherwise keep the coordinator waiting, and
 #: renewing its lease, forever.
 START_TIMEOUT_S = 120.0
+#: Ray's system settings for an instance this executor starts. ``worker_niceness``: Ray renices every worker
+#: by +15 unless told otherwise (0: the driver's priority). ``enable_metrics_collection``: no metrics are
+#: recorded or exported to the metrics agent (a campaign never reads them). The dashboard is left out
+#: (``include_dashboard=False``) and usage statistics are off (``RAY_USAGE_STATS_ENABLED=0``); what
+#: ``ray.init`` cannot leave out in Ray 2.61 (the dashboard head process, which it starts for usage
+#: statistics even without a dashboard, the autoscaler monitor and the log monitor) costs about 1.5 CPU-s at
+#: the start and next to nothing afterwards (``python -m bench.ray_start_cost``).
+OWN_SYSTEM_CONFIG: dict[str, Any] = {"worker_niceness": 0, "enable_metrics_collection": False}
+#: How long the GCS of a kept Ray (``ray start --head``) may take to accept a connection before its address
+#: file is taken for the leftover of a Ray that is gone.
+PROBE_S = 0.5
 
 
 @dataclass
@@ -81,6 +107,10 @@ class RayExecutorStats:
     trials_sent: int = 0
     peak_trials_in_flight: int = 0
     peak_calls_per_actor: int = 0
+    #: Seconds from the start of Ray's start (``prepare`` or the first ``run``) until it was up, and how many
+    #: of them ``run`` spent waiting for it (the rest overlapped the coordinator's own work).
+    start_s: float = 0.0
+    start_waited_s: float = 0.0
     worker_deaths: int = 0
     timeout_kills: int = 0
     actors_started: int = 0
@@ -95,6 +125,8 @@ class _Slot:
     actor: Any
     ready_ref: Any = None
     pid: int | None = None
+    #: The worker's niceness, as its readiness probe found it after lowering it (None before that).
+    niceness: int | None = None
     calls: deque[_Call] = field(default_factory=deque)
 
     @property
@@ -133,6 +165,7 @@ class RayExecutor(Executor):
         verbose: bool = False,
         timeout_slack_s: float = 1.0,
         start_timeout_s: float = START_TIMEOUT_S,
+        report: Callable[[str], None] | None = None,
     ) -> None:
         if workers is not None and workers < 1:
             raise ValueError("workers must be at least 1")
@@ -154,7 +187,21 @@ class RayExecutor(Executor):
         self.verbose = verbose
         self.timeout_slack_s = timeout_slack_s
         self.stats = RayExecutorStats()
+        #: Told, once, which Ray the executor uses (the campaign's log); ``log`` always hears it too.
+        self.report = report
+        #: Which Ray it uses, once up: "started" (its own), "kept" (a ``ray start --head`` of this machine),
+        #: "cluster" (``address``/``RAY_ADDRESS``) or "process" (one this process had initialised already).
+        self.ray_origin: str | None = None
         self._owns_ray = False
+        self._starter: threading.Thread | None = None
+        self._started = threading.Event()
+        self._release = threading.Event()
+        self._start_error: BaseException | None = None
+        self._start_began: float | None = None
+        self._handlers: dict[signal.Signals, Any] = {}
+        self._said: str | None = None
+        self._target_niceness: int | None = None
+        self._niced_warned = False
         self._restore_printer: Callable[[], None] | None = None
         self._actor_class: Any = None
         self._slots: list[_Slot] = []
@@ -177,9 +224,29 @@ class RayExecutor(Executor):
         """Process ids of the actors that are up (for diagnostics and crash tests)."""
         return [slot.pid for slot in self._slots if slot.pid is not None]
 
+    def prepare(self) -> None:
+        """Start Ray and the actors on a thread of their own; ``run`` waits for them. Idempotent.
+
+        Called from the main thread, it keeps its SIGINT/SIGTERM handlers, put back by ``run`` once Ray is up
+        (on another thread ``ray.init`` leaves the Python handlers alone, but Ray's C++ core installs its own
+        for SIGTERM, which print a stack dump before they pass the signal on).
+        """
+        if self._actor_class is not None or self._starter is not None:
+            return
+        if threading.current_thread() is threading.main_thread():
+            self._handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        self._start_began = time.monotonic()
+        self._started.clear()
+        self._release.clear()
+        self._starter = threading.Thread(target=self._start_in_background, name="ray-start", daemon=True)
+        self._starter.start()
+
     def run(self, specs: Iterable[TrialSpec]) -> Iterator[TrialOutcome | Retry]:
         self._cancelled = False
+        if not self._await_start():
+            return  # cancelled while Ray was starting: nothing was sent
         self._start()
+        self._announce()
         self._abandon()  # a previous run left unfinished (its generator dropped mid-way)
         self._run_id += 1
         run_id = self._run_id
@@ -228,6 +295,18 @@ class RayExecutor(Executor):
 
     def close(self) -> None:
         self._cancelled = True
+        if self._starter is not None:  # Ray's start cannot be interrupted: let it finish, then undo it
+            self._started.wait()
+            self._put_handlers_back()
+        try:
+            self._shut_down()
+        finally:
+            if self._starter is not None:
+                self._release.set()
+                self._starter.join()
+                self._starter = None
+
+    def _shut_down(self) -> None:
         if self._actor_class is None:
             return
         import ray
@@ -248,7 +327,57 @@ class RayExecutor(Executor):
 
     # -- starting ---------------------------------------------------------------------------------------
 
-    def _start(self) -> None:
+    def _start_in_background(self) -> None:
+        """``_start`` on the starter thread, which then waits for ``close`` before it ends: Ray starts its
+        GCS and raylet with a parent-death signal (``PR_SET_PDEATHSIG``), which Linux sends when the *thread*
+        that started them ends, so a thread that ended after ``ray.init`` would take the instance with it."""
+        try:
+            self._start(background=True)
+        except BaseException as exc:  # noqa: BLE001 - raised again by run, on the coordinator's thread
+            self._start_error = exc
+        finally:
+            self._started.set()
+        self._release.wait()
+
+    def _await_start(self) -> bool:
+        """Wait for ``prepare``'s start, if one is under way; False if cancelled meanwhile. Raises what the
+        start raised."""
+        starter = self._starter
+        if starter is not None:
+            began = time.monotonic()
+            while not self._started.wait(POLL_S):
+                if self._cancelled:
+                    return False
+            if self._said is not None:  # the first run after prepare: what the start was not hidden behind
+                self.stats.start_waited_s = time.monotonic() - began
+            self._put_handlers_back()
+            if self._start_error is not None:
+                error, self._start_error = self._start_error, None
+                raise error
+        return True
+
+    def _announce(self) -> None:
+        """Say, once, which Ray the executor uses and what its start cost (the campaign's log line)."""
+        if self._said is None:
+            return
+        beside = max(0.0, self.stats.start_s - self.stats.start_waited_s) if self._start_began else 0.0
+        said = f"{self._said}, up in {self.stats.start_s:.1f} s"
+        if self._start_began is not None:
+            said += f" ({beside:.1f} s of it beside the campaign's own start)"
+        if self.ray_origin == "started":
+            said += "; `ray start --head` keeps a Ray running for the next campaigns to join"
+        self._said = None
+        log.info("ray executor: %s", said)
+        if self.report is not None:
+            self.report(said)
+
+    def _put_handlers_back(self) -> None:
+        for sig, handler in self._handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)  # unconditionally: Ray's C++ handler is invisible to getsignal
+        self._handlers = {}
+
+    def _start(self, background: bool = False) -> None:
         """Connect to or start Ray once, and create the actors (they come up in the background)."""
         if self._actor_class is not None:
             return
@@ -256,67 +385,95 @@ class RayExecutor(Executor):
 
         from workers.actor import TrialWorker
 
-        if not ray.is_initialized():
-            self._init_ray(ray)
+        began = self._start_began if background and self._start_began is not None else time.monotonic()
+        if ray.is_initialized():
+            self.ray_origin = "process"
+            where = "the Ray this process had started already"
+        else:
+            where = self._init_ray(ray, background)
             self._owns_ray = True
             if not self.verbose:
                 self._restore_printer = _route_ray_messages_to_log()
+        if self.ray_origin != "cluster":  # a Ray of this machine: its workers get the coordinator's priority
+            self._target_niceness = os.getpriority(os.PRIO_PROCESS, os.getpid())  # the main thread's
         count = self.workers or max(1, int(_cluster_cpus()))
-        self._actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(TrialWorker).options(
-            scheduling_strategy="SPREAD"
-        )
+        # enable_task_events=False: no task event per call for the state API and dashboard, which nobody
+        # reads here (Ray's stubs do not list the option, hence the dict)
+        options: dict[str, Any] = {"num_cpus": 1, "max_restarts": 0, "max_task_retries": 0}
+        options["enable_task_events"] = False
+        self._actor_class = ray.remote(**options)(TrialWorker).options(scheduling_strategy="SPREAD")
         for _ in range(count):
             slot = _Slot(actor=None)
             self._slots.append(slot)
             self._replace_actor(slot)
-        log.info("ray executor: %d workers", count)
+        self.stats.start_s = time.monotonic() - began
+        self._said = f"ray: {where}, {count} workers"
 
-    def _init_ray(self, ray: Any) -> None:
-        """``ray.init``, keeping this process's own SIGINT/SIGTERM handlers.
+    def _init_ray(self, ray: Any, background: bool = False) -> str:
+        """``ray.init``, keeping this process's own SIGINT/SIGTERM handlers; returns which Ray it used.
 
         ``ray.init`` installs handlers of its own in the driver; its SIGTERM handler ends the process at once
         (exit 15, or 134 with a C++ stack dump), so a coordinator stopped by SIGTERM (``docker compose stop``)
         lost the outcomes in flight and left its campaign "running". The coordinator's handlers set the stop
-        flag instead, as they do without Ray: they are put back once Ray has started.
+        flag instead, as they do without Ray: they are put back once Ray has started (on the start's thread
+        when that is the main thread, else by ``run``, which ``prepare`` left them to).
         """
         main = threading.current_thread() is threading.main_thread()
         saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)} if main else {}
         try:
-            self._ray_init(ray)
+            with _without_thread_warning() if background else contextlib.nullcontext():
+                return self._ray_init(ray)
         finally:
             for sig, handler in saved.items():
                 if handler is not None and signal.getsignal(sig) is not handler:
                     signal.signal(sig, handler)
 
-    def _ray_init(self, ray: Any) -> None:
+    def _ray_init(self, ray: Any) -> str:
         quiet: dict[str, Any] = {
             "log_to_driver": self.verbose,
             "logging_level": logging.INFO if self.verbose else logging.WARNING,
             "configure_logging": True,
         }
-        if self.address:
-            ray.init(address=self.address, **quiet)
-            return
+        address = self.address
+        if address is None:
+            address = kept_ray_address()
+            if address is not None:
+                ray.init(address=address, **quiet)
+                self.ray_origin = "kept"
+                return f"joined the Ray kept running on this machine at {address} (`ray stop` ends it)"
+        elif address != "local":
+            ray.init(address=address, **quiet)
+            self.ray_origin = "cluster"
+            return f"joined the Ray cluster at {address}"
         # Workers of a local instance inherit the raylet's environment: make this checkout's packages
         # importable there even when the project is not installed (a prestarted worker sees it at no cost,
         # unlike a runtime_env, which costs about a second per actor).
         import workers
 
         root = os.path.dirname(os.path.dirname(os.path.abspath(workers.__file__)))
-        saved = os.environ.get("PYTHONPATH")
-        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, saved) if p)
+        changes = {
+            "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p),
+            "RAY_USAGE_STATS_ENABLED": "0",
+        }
+        saved = {key: os.environ.get(key) for key in changes}
+        os.environ.update(changes)
+        cpus = self.workers or os.cpu_count() or 1
         try:
             ray.init(
                 address="local",
-                num_cpus=self.workers or os.cpu_count() or 1,
+                num_cpus=cpus,
                 include_dashboard=False,
+                _system_config=OWN_SYSTEM_CONFIG,
                 **quiet,
             )
         finally:
-            if saved is None:
-                os.environ.pop("PYTHONPATH", None)
-            else:
-                os.environ["PYTHONPATH"] = saved
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+        self.ray_origin = "started"
+        return f"started a local Ray for this campaign ({cpus} CPUs)"
 
     def _replace_actor(self, slot: _Slot) -> None:
         """Give the slot a fresh actor; it receives work once its readiness probe answers."""
@@ -325,8 +482,8 @@ class RayExecutor(Executor):
         if slot.ready_ref is not None:
             self._starting.pop(slot.ready_ref, None)
         slot.actor = self._actor_class.remote()
-        slot.ready_ref = slot.actor.pid.remote()
-        slot.pid = None
+        slot.ready_ref = slot.actor.ready.remote(self._target_niceness)
+        slot.pid = slot.niceness = None
         self._starting[slot.ready_ref] = slot
         self.stats.actors_started += 1
 
@@ -335,7 +492,7 @@ class RayExecutor(Executor):
 
         slot = self._starting.pop(ref)
         try:
-            slot.pid = ray.get(ref)
+            slot.pid, slot.niceness = ray.get(ref)
         except ray.exceptions.RayError as exc:
             self._start_failures += 1
             if self._start_failures >= 3 * len(self._slots) and not any(s.ready for s in self._slots):
@@ -345,6 +502,21 @@ class RayExecutor(Executor):
             return
         slot.ready_ref = None
         self._start_failures = 0
+        target = self._target_niceness
+        if (
+            target is not None
+            and slot.niceness is not None
+            and slot.niceness > target
+            and not self._niced_warned
+        ):
+            self._niced_warned = True
+            log.warning(
+                "ray executor: trial workers run at nice %d, below the coordinator's %d: this Ray renices "
+                "its workers and lowering it back needs CAP_SYS_NICE; start it with `ray start --head "
+                "--system-config='{\"worker_niceness\": 0}'`",
+                slot.niceness,
+                target,
+            )
 
     # -- dispatching ------------------------------------------------------------------------------------
 
@@ -610,6 +782,53 @@ def _route_ray_messages_to_log() -> Callable[[], None] | None:
         ray_worker.print_to_stdstream = original
 
     return restore
+
+
+def ray_temp_dir() -> str:
+    """Ray's default temp folder on this machine, as ``ray start`` resolves it: ``$RAY_TMPDIR``, else
+    ``$TMPDIR`` (Linux), else ``/tmp``, then ``ray``."""
+    linux = sys.platform.startswith("linux")
+    base = os.environ.get("RAY_TMPDIR") or (os.environ.get("TMPDIR") if linux else None) or "/tmp"
+    return os.path.join(base, "ray")
+
+
+def kept_ray_address(probe_s: float = PROBE_S) -> str | None:
+    """The address of a Ray kept running on this machine, or None.
+
+    ``ray start`` writes the address of the cluster it started or joined to ``ray_current_cluster`` in Ray's
+    temp folder (``ray_temp_dir``) and ``ray stop`` removes it; a Ray that died without ``ray stop`` leaves
+    it behind, so the address counts only if its GCS accepts a connection within ``probe_s``.
+    """
+    try:
+        with open(os.path.join(ray_temp_dir(), "ray_current_cluster")) as file:
+            address = file.read().strip()
+    except OSError:
+        return None
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        return None
+    try:
+        with socket.create_connection((host, int(port)), timeout=probe_s):
+            return address
+    except OSError:
+        log.info("ray executor: %s names %s, which does not answer; starting a Ray", ray_temp_dir(), address)
+        return None
+
+
+@contextlib.contextmanager
+def _without_thread_warning() -> Iterator[None]:
+    """``ray.init`` off the main thread warns that it set no SIGTERM handler: that is the point (the
+    coordinator keeps its own), so the warning is dropped."""
+
+    def keep(record: logging.LogRecord) -> bool:
+        return "SIGTERM handler is not set" not in record.getMessage()
+
+    logger = logging.getLogger("ray._private.worker")
+    logger.addFilter(keep)
+    try:
+        yield
+    finally:
+        logger.removeFilter(keep)
 
 
 def _cluster_cpus() -> float:
