@@ -405,14 +405,18 @@ def print_replay(console: Console, campaign_name: str, result: ReplayResult) -> 
         f"trial {t.id} of {campaign_name} ({t.where}): replayed in {result.wall_s:.2f} s, "
         f"{o.sim_seconds:.2f} s simulated"
     )
+    if result.note is not None:
+        console.print(f"  {result.note}", markup=False)
     if result.exact:
         metrics = len(t.metrics or {})
+        how = "bit for bit" if result.tolerance is None else "within the tolerance"
         console.print(
-            f"  reproduces the stored outcome bit for bit: status {t.status}, fitness {t.fitness!r}, "
+            f"  reproduces the stored outcome {how}: status {t.status}, fitness {t.fitness!r}, "
             f"{metrics} metrics, sim_seconds"
         )
         return True
-    console.print("  DIFFERS from the stored outcome:")
+    exactly = result.tolerance is None
+    console.print("  DIFFERS from the stored outcome:" if exactly else "  DIFFERS beyond the tolerance:")
     for difference in result.differences:
         console.print(f"    {difference.describe()}", markup=False)
     if t.status == "timeout":

@@ -55,6 +55,7 @@ MODELS: dict[str, type[Base]] = {
 ADDED_COLUMNS: dict[str, dict[str, str]] = {
     "campaigns": {"model_digest": "0002", "world_from": "0005", "world_from_individual_id": "0005"},
     "generations": {"panel": "0005"},
+    "trials": {"backend": "0006", "device": "0006"},
 }
 #: Store columns a later revision folded into a JSON column, by that revision: an export made before has
 #: them, and each value goes where the revision moved it (``trials.falls`` -> ``metrics["falls"]``, unless

@@ -17,7 +17,7 @@ from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol, Self, cast
 
-from campaign import calibration, seeding
+from campaign import backends, calibration, seeding
 from campaign.errors import UsageError
 from campaign.executors.base import Executor, Retry
 from campaign.prepare import extends, prepare_campaign, stop_rules
@@ -233,7 +233,9 @@ class CampaignRunner:
         extend = resumed and extends(self.spec, info)
         if info.status == "finished" and not extend:
             return RunResult(info, 0, info.stop_reason, resumed)
+        backends.check_not_mixed(self.store, self.spec, info.id, self.executor)
         lease = repo.acquire_lease(self.store, info.id, self.owner, self.lease_s)
+        self.executor.prepare()  # Ray starts while the first generation is written (once the lease is ours)
         if extend:  # the changed stop rules become the campaign's, under the lease; a finished one reopens
             spec = self.spec
             info = repo.store_campaign_file(

@@ -12,6 +12,13 @@ interactive viewer. Both use ``Task.observe``; its outcome is compared just the 
 one input that is not in the spec: a shown replay runs without the per-trial timeout, and a stored
 ``timeout`` outcome cannot be expected to repeat.
 
+The backend is recorded too (``trials.backend``/``device``, ``campaign.backends``): a trial simulated on
+MuJoCo Warp is replayed on MuJoCo Warp, on the device it ran on, and compared bit for bit (a world's outcome
+does not depend on the batch it ran in). Where that device is not here (a GPU trial on a machine without
+one), MuJoCo Warp is not installed, or the replay is shown (a video or the viewer draw C MuJoCo's rollout),
+the replay says so and runs on the CPU instead, and the comparison is within ``CROSS_BACKEND_TOLERANCE``:
+status and success equal, each number within ``atol + rtol * |stored|``.
+
 The model is the other input that lives outside the store: the campaign records the digest of the model and
 world its trials ran on (``campaign.identity``). When this code builds another model (``model_check``), a
 replay cannot reproduce the stored outcome and is not compared: ``campaign replay`` says so in one line and
@@ -37,6 +44,7 @@ from campaign.loop import trial_spec as loop_trial_spec
 from campaign.store import repository as repo
 from campaign.store.engine import Store
 from campaign.store.repository import StoredTrial
+from workers import warp_backend
 from workers.contract import TrialOutcome, TrialSpec
 from workers.tasks import Observer, get_task, run_trial
 
@@ -58,12 +66,23 @@ class Difference:
         return text
 
 
+#: How close a replay on C MuJoCo must come to an outcome MuJoCo Warp recorded: (atol, rtol) per number. The
+#: Cheetah's fitness on the two agrees to about 1e-6 m/s over 1-3 s; over 25 s (64 Table-2 configurations,
+#: Warp's CPU device) to 0.001 m/s on average and 0.010 m/s at worst (a gait that hardly moves, 0.0003
+#: against 0.0107 m/s): this admits twice the worst fitness difference measured, and reports the rest.
+CROSS_BACKEND_TOLERANCE = (0.02, 0.05)
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     trial: StoredTrial
     outcome: TrialOutcome
     differences: list[Difference] = field(default_factory=list)
     wall_s: float = 0.0
+    #: Why the trial was not replayed on its own backend (then it was compared within ``tolerance``).
+    note: str | None = None
+    #: (atol, rtol) of the comparison; None: bit for bit.
+    tolerance: tuple[float, float] | None = None
 
     @property
     def exact(self) -> bool:
@@ -184,12 +203,44 @@ def replay(
     if observer is not None and not get_task(spec.task).observable:
         raise UsageError(f"task {spec.task} is analytic: it has no simulated rollout to show")
     start = time.perf_counter()
+    note = None
+    if trial.backend == warp_backend.BACKEND:
+        device, note = _warp_device(trial.device)
+        if observer is not None:
+            note = "a shown replay draws C MuJoCo's rollout"
+        if note is None:
+            assert device is not None
+            outcome = warp_backend.evaluate([trial_spec(spec, trial)], device)[0]
+            return ReplayResult(trial, outcome, compare(trial, outcome), time.perf_counter() - start)
     outcome = run_trial(trial_spec(spec, trial, timeout=observer is None), observer=observer, fps=fps)
+    if note is not None:
+        tolerance = CROSS_BACKEND_TOLERANCE
+        differences = compare(trial, outcome, tolerance)
+        note = (
+            f"cannot replay on {warp_backend.BACKEND} ({trial.device}): {note}; replayed on C MuJoCo (cpu) "
+            f"and compared within atol {tolerance[0]:g}, rtol {tolerance[1]:g}"
+        )
+        return ReplayResult(trial, outcome, differences, time.perf_counter() - start, note, tolerance)
     return ReplayResult(trial, outcome, compare(trial, outcome), time.perf_counter() - start)
 
 
-def compare(stored: StoredTrial, outcome: TrialOutcome) -> list[Difference]:
-    """Every recorded field that differs, as the store would have recorded ``outcome`` (outcome_row)."""
+def _warp_device(device: str | None) -> tuple[str | None, str | None]:
+    """The Warp device a trial recorded, if it is here: (device, None), or (None, why not)."""
+    why = warp_backend.available()
+    if why is not None:
+        return None, why
+    try:
+        return warp_backend.resolve_device(device or "cpu"), None
+    except warp_backend.WarpUnavailableError as exc:
+        return None, str(exc)
+
+
+def compare(
+    stored: StoredTrial, outcome: TrialOutcome, tolerance: tuple[float, float] | None = None
+) -> list[Difference]:
+    """Every recorded field that differs, as the store would have recorded ``outcome`` (outcome_row); with a
+    ``tolerance`` (atol, rtol), numbers within it count as equal and the error text is not compared (it
+    names the backend's own diagnostics)."""
     ok = outcome.status == "ok"
     pairs: list[tuple[str, Any, Any]] = [
         ("status", stored.status, outcome.status),
@@ -197,13 +248,13 @@ def compare(stored: StoredTrial, outcome: TrialOutcome) -> list[Difference]:
         ("success", bool(stored.success), bool(outcome.success) if ok else False),
         ("sim_seconds", stored.sim_seconds, outcome.sim_seconds),
     ]
-    if stored.status != "timeout":  # a timeout's message names the wall-clock moment it fired
+    if stored.status != "timeout" and tolerance is None:  # a timeout's message names the moment it fired
         pairs.append(("error", stored.error, outcome.error))
-    differences = [Difference(name, a, b) for name, a, b in pairs if not same(a, b)]
+    differences = [Difference(name, a, b) for name, a, b in pairs if not same(a, b, tolerance)]
     stored_metrics, replayed_metrics = stored.metrics or {}, outcome.metrics
     for key in sorted(set(stored_metrics) | set(replayed_metrics)):
         a, b = stored_metrics.get(key, _MISSING), replayed_metrics.get(key, _MISSING)
-        if not same(a, b):
+        if not same(a, b, tolerance):
             differences.append(Difference(f"metrics.{key}", a, b))
     return differences
 
@@ -216,14 +267,17 @@ class _Missing:
 _MISSING = _Missing()
 
 
-def same(a: Any, b: Any) -> bool:
-    """Equal bit for bit: floats by their IEEE 754 bytes (so -0.0 differs from 0.0), NaN equal to NaN."""
+def same(a: Any, b: Any, tolerance: tuple[float, float] | None = None) -> bool:
+    """Equal bit for bit: floats by their IEEE 754 bytes (so -0.0 differs from 0.0), NaN equal to NaN; with
+    a ``tolerance`` (atol, rtol), numbers within ``atol + rtol * |a|`` of each other."""
     if isinstance(a, bool) or isinstance(b, bool):
         return type(a) is type(b) and a == b
     if isinstance(a, float) or isinstance(b, float):
         if not (_is_float(a) and _is_float(b)):
             return False
         x, y = float(a), float(b)
+        if tolerance is not None and math.isfinite(x) and math.isfinite(y):
+            return abs(x - y) <= tolerance[0] + tolerance[1] * abs(x)
         return (math.isnan(x) and math.isnan(y)) or struct.pack("<d", x) == struct.pack("<d", y)
     return a == b
 

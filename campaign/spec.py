@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,6 +104,13 @@ class ExecutionSection(_Section):
     timeout_s: float | None = Field(default=None, gt=0, le=MAX_TIMEOUT_S)
     batch_size: int | None = Field(default=None, ge=1, le=10_000)
     ray_address: str | None = None
+    #: The warp executor's device: "auto" (the first GPU if there is one, else the CPU), "cpu", "cuda",
+    #: "cuda:N". Only the warp executor runs on a device.
+    device: str | None = None
+    #: Whether this campaign's trials may come from more than one backend or device (C MuJoCo and MuJoCo
+    #: Warp, a GPU and the CPU): their numerics differ, so a resume on another one is refused unless this is
+    #: true (``campaign.backends``).
+    mix_backends: bool = False
 
     @field_validator("executor")
     @classmethod
@@ -110,6 +118,19 @@ class ExecutionSection(_Section):
         if value not in executor_kinds():
             raise ValueError(unknown_executor_message(value))
         return value
+
+    @field_validator("device")
+    @classmethod
+    def _device_name(cls, value: str | None) -> str | None:
+        if value is not None and not re.fullmatch(r"auto|cpu|cuda(:[0-9]{1,3})?", value):
+            raise ValueError(f'expected "auto", "cpu", "cuda" or "cuda:N", got {value!r}')
+        return value
+
+    @model_validator(mode="after")
+    def _device_needs_warp(self) -> ExecutionSection:
+        if self.device is not None and self.executor != "warp":
+            raise ValueError(f"device: only the warp executor runs on one (executor is {self.executor!r})")
+        return self
 
 
 class StartSection(_Section):
@@ -351,6 +372,14 @@ def _build(schema: FileSchema, text: str, source: str, problems: list[str]) -> C
     except UnknownTaskError as exc:
         problems.append(f"task.name: {exc}")
         return None
+    if schema.execution.executor == "warp":
+        from workers.warp_backend import BACKEND, BATCHED
+
+        if task_name not in BATCHED:
+            problems.append(
+                f"execution.executor: task {task_name} has no batched rollout on {BACKEND} (batched tasks: "
+                f"{', '.join(BATCHED)}); use ray or inline"
+            )
     if not isinstance(world_given, dict):
         problems.append("task.world: expected a table")
         return None

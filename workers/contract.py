@@ -52,6 +52,13 @@ class TrialOutcome:
     error: str | None = None
     #: The attempt of the spec this outcome answers; the store accepts only the current attempt.
     attempt: int = 0
+    #: The simulator that produced it and the device it ran on (``trials.backend``/``device``, revision
+    #: 0006): ``"mujoco"``/``"cpu"`` from ``workers.tasks.run_trial`` (C MuJoCo; an analytic task records
+    #: ``"analytic"``), ``"mujoco_warp"`` with Warp's device from the batched executor. None: nothing was
+    #: simulated (a robot's report, a trial that failed before its task loaded), or an outcome made before
+    #: the fields existed (``from_dict`` of an older dict leaves them None).
+    backend: str | None = None
+    device: str | None = None
 
     def __post_init__(self) -> None:
         if self.status not in OUTCOME_STATUSES:

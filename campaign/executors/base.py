@@ -32,10 +32,24 @@ class Executor(abc.ABC):
     @abc.abstractmethod
     def run(self, specs: Iterable[TrialSpec]) -> Iterator[TrialOutcome | Retry]: ...
 
+    def simulates_on(self, task: str) -> tuple[str, str] | None:
+        """The backend and device this executor's outcomes of ``task`` record (``TrialOutcome.backend`` and
+        ``device``), or None if it simulates nothing itself. The default is ``workers.tasks.run_trial``'s
+        (C MuJoCo on the CPU, ``analytic`` for a task without a model); ``campaign.backends`` compares it
+        with what a campaign's trials recorded before it lets the executor run them."""
+        from workers.tasks import ANALYTIC_BACKEND, CPU_BACKEND, CPU_DEVICE, get_task
+
+        return (CPU_BACKEND if get_task(task).observable else ANALYTIC_BACKEND, CPU_DEVICE)
+
     @property
     def in_flight(self) -> int:
         """Trials handed to workers and not yet answered (for the live display)."""
         return 0
+
+    def prepare(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
+        """Begin, in the background, whatever start-up ``run`` will need (the ray executor starts Ray and
+        its actors), so that it overlaps the coordinator's own start; ``run`` waits for it. The default is
+        an intentional no-op (an executor that starts nothing need not override it)."""
 
     def cancel(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Stop dispatching new trials; the running ``run`` returns soon after. The default is an intentional

@@ -53,6 +53,10 @@ class ExternalExecutor(Executor):
             if waiting:
                 self._cancelled.wait(self.poll_s)
 
+    def simulates_on(self, task: str) -> tuple[str, str] | None:
+        """A robot's report is no simulation: it records no backend."""
+        return None
+
     def _poll(self, waiting: set[int]) -> tuple[list[TrialOutcome], int]:
         """The reported outcomes among ``waiting``, as stored, and how many of the rest are claimed."""
         return repo.reported_outcomes(self.store, waiting)

@@ -109,6 +109,7 @@ def _ray(settings: ExecutorSettings) -> Executor:
         trial_timeout_s=execution.timeout_s,
         batch_size=execution.batch_size,
         verbose=settings.verbose,
+        report=settings.progress.message if settings.progress is not None else None,
     )
 
 
@@ -128,3 +129,14 @@ def _external(settings: ExecutorSettings) -> Executor:
             )
 
     return ExternalExecutor(settings.store, on_wait=waiting)
+
+
+@register("warp")
+def _warp(settings: ExecutorSettings) -> Executor:
+    from campaign.executors.warp_executor import WarpExecutor
+    from campaign.spec import ExecutionSection
+
+    execution = settings.spec.execution if settings.spec is not None else ExecutionSection()
+    return WarpExecutor(
+        device=execution.device, batch_size=execution.batch_size, trial_timeout_s=execution.timeout_s
+    )

@@ -127,6 +127,8 @@ TABLE_COLUMNS: dict[str, dict[str, Attribute]] = {
         "wall_seconds": Trial.wall_seconds,
         "started_at": Trial.started_at,
         "finished_at": Trial.finished_at,
+        "backend": Trial.backend,
+        "device": Trial.device,
         "lease_owner": Trial.lease_owner,
         "lease_expires_at": Trial.lease_expires_at,
         "trial_id": Trial.id,

@@ -94,6 +94,18 @@ def finished_trial_count(store: Store, campaign_id: int) -> int:
         )
 
 
+def trial_backends(store: Store, campaign_id: int) -> list[tuple[str | None, str | None]]:
+    """The distinct (backend, device) pairs the campaign's finished trials recorded (revision 0006; NULL:
+    not recorded), sorted with NULL first."""
+    with store.read() as session:
+        rows = session.execute(
+            select(Trial.backend, Trial.device)
+            .where(Trial.campaign_id == campaign_id, Trial.status.in_(FINAL_TRIAL_STATUSES))
+            .distinct()
+        ).all()
+    return sorted(((b, d) for b, d in rows), key=lambda p: (p[0] or "", p[1] or "", p[0] is not None))
+
+
 def trial_rate(store: Store, campaign_id: int) -> float | None:
     """Finished trials per second, from the first finish to the last (None before two finishes apart)."""
     with store.read() as session:

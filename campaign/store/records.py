@@ -213,6 +213,9 @@ class StoredTrial:
     #: A calibration trial's panel point (its generation's panel, point ``repeat``), where the reader
     #: attached it (``campaign.replay.trials_of``); None otherwise.
     point: dict[str, Any] | None = None
+    #: The backend and device its outcome recorded (revision 0006; None: not recorded).
+    backend: str | None = None
+    device: str | None = None
 
     @classmethod
     def of(cls, t: Trial, member: int, params: dict[str, float], generation: int) -> StoredTrial:
@@ -231,6 +234,8 @@ class StoredTrial:
             metrics=t.metrics,
             sim_seconds=t.sim_seconds,
             error=t.error,
+            backend=t.backend,
+            device=t.device,
         )
 
     @property

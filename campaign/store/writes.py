@@ -199,6 +199,8 @@ _RECORD_COLUMNS = (
     "error",
     "sim_seconds",
     "wall_seconds",
+    "backend",
+    "device",
     "finished_at",
 )
 
@@ -230,6 +232,8 @@ def outcome_values(outcome: TrialOutcome, failure_score: float) -> dict[str, Any
         "error": outcome.error,
         "sim_seconds": outcome.sim_seconds,
         "wall_seconds": outcome.wall_seconds,
+        "backend": outcome.backend,
+        "device": outcome.device,
     }
 
 

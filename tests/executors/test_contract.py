@@ -244,10 +244,59 @@ class ExternalDriver(Driver):
         return self.robot.reported[spec.trial_id]
 
 
+class WarpDriver(Driver):
+    """Brief ``cheetah.run`` trials (0.06 s) in batches of two on Warp's CPU device (tests/warp shares its
+    compiled model: the Table-2 world)."""
+
+    kind = "warp"
+
+    def __init__(self, request: pytest.FixtureRequest) -> None:
+        from workers import warp_backend
+
+        why = warp_backend.available()
+        if why is not None:
+            pytest.skip(f"MuJoCo Warp tests skipped: {why}")
+
+    def make(self) -> Executor:
+        from campaign.executors.warp_executor import WarpExecutor
+
+        return WarpExecutor(device="cpu", batch_size=2)
+
+    def specs(self) -> list[TrialSpec]:
+        world = {"spring_fore": 2100.0, "spring_hind": 3500.0, "foot_friction": -1.0}
+        options = {"gait": "trot", "settle_s": 0.02, "actuate_s": 0.04}
+        good = [
+            TrialSpec(
+                trial_id=i,
+                task="cheetah.run",
+                params={
+                    "omega_swing": 6.0 + i,
+                    "omega_stance": 5.0,
+                    "amplitude": 0.8,
+                    "offset_fore": 0.0,
+                    "offset_hind": 0.0,
+                },
+                seed=0,
+                options=options,
+                world=world,
+                attempt=i % 3,
+            )
+            for i in range(5)
+        ]
+        return [*good, TrialSpec(99, "bench.nope", {"x0": 0.0}, seed=1, attempt=1)]  # no batched rollout
+
+    def rerun(self, executor: Executor, specs: list[TrialSpec]) -> tuple[list[Item], set[int]]:
+        pytest.skip("warp runs its batches in this process: no worker can die under it, it never re-runs")
+
+    def dispatched(self, executor: Executor) -> int | None:
+        return executor.trials  # type: ignore[attr-defined,no-any-return]
+
+
 DRIVERS: dict[str, Callable[[pytest.FixtureRequest], Driver]] = {
     "inline": lambda request: InlineDriver(),
     "ray": RayDriver,
     "external": ExternalDriver,
+    "warp": WarpDriver,
 }
 
 

@@ -41,7 +41,7 @@ executor = "inline"
 
 
 def test_the_shipped_kinds_are_registered() -> None:
-    assert executor_kinds() == ("external", "inline", "ray")
+    assert executor_kinds() == ("external", "inline", "ray", "warp")
     assert all(callable(get_executor(kind)) for kind in executor_kinds())
     assert isinstance(make_executor("inline"), InlineExecutor)
 
@@ -52,7 +52,7 @@ def test_an_unknown_kind_is_one_line_listing_the_kinds(kind: str) -> None:
         make_executor(kind)
     assert isinstance(caught.value, UsageError) and caught.value.exit_code == 2
     message = str(caught.value)
-    assert message == f"unknown executor {kind!r}; known: external, inline, ray"
+    assert message == f"unknown executor {kind!r}; known: external, inline, ray, warp"
     assert "\n" not in message
 
 
@@ -73,7 +73,10 @@ def test_ray_settings_come_from_the_file_and_the_command_line_overrides_them() -
 
 def test_the_spec_accepts_every_registered_kind() -> None:
     for kind in executor_kinds():
-        spec = spec_module.loads(SPEC.replace('executor = "inline"', f'executor = "{kind}"'), "reg.toml")
+        text = SPEC.replace('executor = "inline"', f'executor = "{kind}"')
+        if kind == "warp":  # a batched task only (tests/warp checks the refusal of the others)
+            text = text.replace('name = "bench.sphere"', 'name = "cheetah.run"')
+        spec = spec_module.loads(text, "reg.toml")
         assert spec.execution.executor == kind
 
 
@@ -86,5 +89,6 @@ def test_an_unknown_executor_option_is_refused_before_anything_is_written(tmp_pa
     )
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.strip()]
-    assert lines == ["error: --executor: unknown executor 'pigeon'; known: external, inline, ray"], lines
+    expected = "error: --executor: unknown executor 'pigeon'; known: external, inline, ray, warp"
+    assert lines == [expected], lines
     assert not db.exists()

@@ -1,8 +1,9 @@
 """A coordinator that SIGKILLs itself at a named point: run as a subprocess by the reliability tests.
 
-Usage: python crasher.py STORE_URL CAMPAIGN_FILE POINT NTH [inline|ray] [--pause MARKER]
+Usage: python crasher.py STORE_URL CAMPAIGN_FILE POINT NTH [inline|ray|warp] [--pause MARKER]
 
-POINT is one of the loop's hook names, or ``inside_tell`` (the middle of the strategy's tell). The process
+POINT is one of the loop's hook names, or ``inside_tell`` (the middle of the strategy's tell), or, with the
+warp executor, ``inside_batch`` (between two chunks of a batch's simulation, 20 steps each). The process
 kills itself with SIGKILL the NTH time it reaches POINT, exactly as ``kill -9`` from outside would. With
 ``--pause MARKER`` it instead creates the file MARKER there and waits, alive and holding its lease, until it
 is killed from outside: a test can then act while the coordinator is known to be mid-campaign, whatever the
@@ -44,6 +45,9 @@ def main() -> None:
     store = open_store(url)
     with make_executor(kind, ExecutorSettings(spec=spec, workers=2)) as executor:
         runner = CampaignRunner(store, spec, executor, hooks={point: maybe_die})
+        if point == "inside_batch":
+            executor.chunk_steps = 20  # type: ignore[attr-defined]
+            executor.on_chunk = maybe_die  # type: ignore[attr-defined]
         if point == "inside_tell":
             tell = runner.strategy.tell
 

@@ -53,6 +53,13 @@ _REGISTRY: dict[str, str] = {
 }
 _LOADED: dict[str, Task] = {}
 
+#: What ``run_trial`` records as an outcome's backend and device (``TrialOutcome.backend``/``device``): C
+#: MuJoCo on the CPU for a physics task, plain Python for an analytic one. The batched executor records
+#: ``workers.warp_backend.BACKEND`` and Warp's device instead.
+CPU_BACKEND = "mujoco"
+ANALYTIC_BACKEND = "analytic"
+CPU_DEVICE = "cpu"
+
 
 class UnknownTaskError(KeyError):
     """A task name that is not registered; the message lists the registered ones."""
@@ -92,8 +99,10 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
     start = time.perf_counter()
     timeout = spec.limits.get("timeout_s")
     deadline = time.monotonic() + timeout if timeout else None
+    where: tuple[str | None, str | None] = (None, None)  # the backend and device, once the task is known
     try:
         task = get_task(spec.task)
+        where = (CPU_BACKEND if task.observable else ANALYTIC_BACKEND, CPU_DEVICE)
         if observer is None:
             result = task.evaluate(
                 spec.params, seed=spec.seed, options=spec.options, world=spec.world, deadline=deadline
@@ -109,12 +118,12 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
                 fps=fps,
             )
     except DivergedError as exc:
-        return _failed(spec, "diverged", str(exc), start)
+        return _failed(spec, "diverged", str(exc), start, *where)
     except TrialTimeoutError as exc:
-        return _failed(spec, "timeout", str(exc), start)
+        return _failed(spec, "timeout", str(exc), start, *where)
     except Exception as exc:  # noqa: BLE001 - a trial must report, never crash its worker
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-        return _failed(spec, "failed", detail, start)
+        return _failed(spec, "failed", detail, start, *where)
     wall = time.perf_counter() - start
     if not math.isfinite(result.fitness) or any(
         isinstance(v, float) and not math.isfinite(v) for v in result.metrics.values()
@@ -131,6 +140,8 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
             wall_seconds=wall,
             error="non-finite fitness or metric",
             attempt=spec.attempt,
+            backend=where[0],
+            device=where[1],
         )
     return TrialOutcome(
         trial_id=spec.trial_id,
@@ -141,14 +152,25 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
         sim_seconds=result.sim_seconds,
         wall_seconds=wall,
         attempt=spec.attempt,
+        backend=where[0],
+        device=where[1],
     )
 
 
-def _failed(spec: TrialSpec, status: str, error: str, start: float) -> TrialOutcome:
+def _failed(
+    spec: TrialSpec,
+    status: str,
+    error: str,
+    start: float,
+    backend: str | None = None,
+    device: str | None = None,
+) -> TrialOutcome:
     return TrialOutcome(
         trial_id=spec.trial_id,
         status=status,
         error=error,
         wall_seconds=time.perf_counter() - start,
         attempt=spec.attempt,
+        backend=backend,
+        device=device,
     )
