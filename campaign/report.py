@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from campaign import plots
+from campaign import analysis, plots
 from campaign import replay as replay_module
 from campaign.identity import describe
 from campaign.results import Results
@@ -101,51 +101,67 @@ def _lineage(store: Store, info: repo.CampaignInfo) -> str:
 
 
 def _generations(store: Store, info: repo.CampaignInfo) -> str:
-    rows = [
-        [
-            g.number,
-            g.status,
-            g.population,
-            g.best_fitness,
-            g.mean_fitness,
-            g.trials_done,
-            g.successes,
-            g.failures,
-        ]
-        for g in repo.generations(store, info.id)
-    ]
-    columns = ["generation", "status", "population", "best", "mean", "trials", "successes", "failed"]
+    """One row per generation: its stored summary and the best so far (the running maximum of the bests,
+    what the progress plot's line shows; ``-`` until a generation has closed)."""
+    rows = []
+    so_far: float | None = None
+    for g in repo.generations(store, info.id):
+        if g.best_fitness is not None:
+            so_far = g.best_fitness if so_far is None else max(so_far, g.best_fitness)
+        row = [g.number, g.status, g.population, g.best_fitness, so_far, g.mean_fitness]
+        rows.append([*row, g.trials_done, g.successes, g.failures])
+    columns = ["generation", "status", "population", "best", "best so far", "mean"]
+    columns += ["trials", "successes", "failed"]
     return f"<section><h2>Generations</h2>{_table('generations', columns, rows)}</section>"
 
 
 def _plots(store: Store, info: repo.CampaignInfo) -> str:
-    figures: list[tuple[str, str]] = []
+    """The figures of ``campaign plot`` for this campaign: how it progressed (an evolutionary campaign) or
+    its heatmap and sorted fitness (a sweep), then for every campaign the fitness against each parameter,
+    parallel coordinates and parameter importance."""
     if repo.last_generation(store, info.id) is None:
         return "<section><h2>Plots</h2><p>No generation yet: nothing to plot.</p></section>"
+    fitness = analysis.task_fitness(info.task, calibration=bool(info.spec_json.get("calibrate")))
+    individuals = Results(store).individuals(info.name)
+    varying = [
+        c[len(plots.PARAM) :]
+        for c in individuals.columns
+        if c.startswith(plots.PARAM) and individuals[c].nunique() > 1
+    ]
+    # (id, caption, kind, x, y): the id names the image for a reader of the page and for its tests.
+    wanted: list[tuple[str, str, str, str | None, str | None]] = []
     if info.strategy in plots.SWEEPS:
-        individuals = Results(store).individuals(info.name)
-        varying = [
-            c[len(plots.PARAM) :]
-            for c in individuals.columns
-            if c.startswith(plots.PARAM) and individuals[c].nunique() > 1
-        ]
-        if len(varying) >= 2:
-            figures.append(
-                (
-                    f"fitness over {varying[0]} and {varying[1]}",
-                    _figure(store, info, "heatmap", varying[0], varying[1]),
-                )
+        if (
+            len(varying) >= 2
+            and analysis.layout(individuals, varying[0], varying[1], info.strategy) == "grid"
+        ):
+            wanted.append(
+                ("plot-heatmap", f"fitness over {varying[0]} and {varying[1]}", "heatmap", *varying[:2])
             )
-        figures.append(("fitness sorted from slowest to fastest", _figure(store, info, "sorted")))
+        words = plots.sorted_words(fitness)
+        wanted.append(("plot-sorted", f"fitness sorted from {words}", "sorted", None, None))
     else:
-        figures.append(("best and mean fitness per generation", _figure(store, info, "progress")))
+        caption = "best so far per generation, with each generation's best and mean"
+        wanted.append(("plot-progress", caption, "progress", None, None))
+    wanted += [
+        ("plot-scatter", "fitness against each parameter", "scatter", None, None),
+        (
+            "plot-parallel",
+            "parallel coordinates of the individuals, coloured by fitness",
+            "parallel",
+            None,
+            None,
+        ),
+        ("plot-importance", "parameter importance (each parameter alone)", "importance", None, None),
+    ]
     body = "".join(
-        f"<figure><img class='plot' alt='{_esc(caption)}' src='{src}'>"
-        f"<figcaption>{_esc(caption)}</figcaption>"
-        "</figure>"
-        for caption, src in figures
+        f"<figure><img class='plot' id='{image_id}' alt='{_esc(caption)}' "
+        f"src='{_figure(store, info, kind, x, y)}'><figcaption>{_esc(caption)}</figcaption></figure>"
+        for image_id, caption, kind, x, y in wanted
     )
-    return f"<section><h2>Plots</h2>{body}</section>"
+    unit = "" if fitness.unit else " (dimensionless)"
+    note = f"<p id='fitness-note'>Fitness: {_esc(fitness.label)}{unit}; higher is better.</p>"
+    return f"<section><h2>Plots</h2>{note}{body}</section>"
 
 
 def _figure(
@@ -224,6 +240,8 @@ th { background: #f0f0f0; }
 td.text { text-align: left; }
 pre { background: #f7f7f7; padding: 0.8em; overflow-x: auto; }
 figure { display: inline-block; margin: 0.5em 1em 1em 0; }
+figure { max-width: 100%; }
+img.plot { max-width: 100%; height: auto; }
 .differs { color: #b00; font-weight: bold; }
 """
 

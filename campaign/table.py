@@ -19,11 +19,11 @@ from dataclasses import dataclass
 import pandas as pd
 from rich.table import Table
 
+from campaign.analysis import fitness_label, task_fitness
 from campaign.errors import UsageError
 from campaign.results import Results
 from campaign.store import repository as repo
 from campaign.store.engine import Store
-from workers.tasks import UnknownTaskError, get_task
 
 
 @dataclass(frozen=True)
@@ -53,12 +53,10 @@ class _TaskInfo:
 
 
 def _task_info(name: str) -> _TaskInfo:
-    """What the table needs of a task; a task this code no longer registers has no defaults."""
-    try:
-        task = get_task(name)
-    except UnknownTaskError:
-        return _TaskInfo()
-    return _TaskInfo(task.fitness_name, task.fitness_unit, tuple(float(t) for t in task.table_thresholds))
+    """What the table needs of a task (``analysis.task_fitness``, what the plots label their axes with); a
+    task this code no longer registers has no defaults."""
+    fitness = task_fitness(name)
+    return _TaskInfo(fitness.name, fitness.unit, fitness.thresholds)
 
 
 #: What a calibration campaign's fitness is (``campaign.calibration``): its agreement, in no unit, with no
@@ -138,14 +136,19 @@ def table_rows(
 def render_table(rows: Sequence[TableRow], unit: str | None = None) -> Table:
     """The rows as a rich table, one line per campaign; ``configs`` reads ``N+P?`` while P are pending.
 
-    The title names the fitness and its unit (``unit`` None: the rows' task's). Every column is as wide as its
+    The title names the fitness and its unit (``unit`` None: the rows' task's) where the rows share them;
+    rows of tasks that measure different things get a ``fitness`` column naming each row's (``forward speed
+    (m/s)``, ``-f(x)``), so no number is read in another task's unit. Every column is as wide as its
     widest cell, so the table is never squeezed into ellipses (a console of a pipe or file is 80 columns wide;
     the CLI prints it at the width it needs)."""
     thresholds = [t for t, _ in rows[0].above] if rows else []
-    header = ["campaign", "configs", "max", "mean", *(f"> {t:g}" for t in thresholds)]
+    mixed = unit is None and len({(r.task, r.fitness_name, r.fitness_unit) for r in rows}) > 1
+    header = ["campaign", *(["fitness"] if mixed else []), "configs", "max", "mean"]
+    header += [f"> {t:g}" for t in thresholds]
     cells = [
         [
             row.campaign,
+            *([fitness_label(row.fitness_name, row.fitness_unit)] if mixed else []),
             f"{row.tested}" + (f"+{row.pending}?" if row.pending else ""),
             f"{row.max_fitness:.3f}" if row.max_fitness is not None else "-",
             f"{row.mean_fitness:.3f}" if row.mean_fitness is not None else "-",
@@ -156,7 +159,8 @@ def render_table(rows: Sequence[TableRow], unit: str | None = None) -> Table:
     table = Table(title=_title(rows, unit))
     for k, name in enumerate(header):
         width = max(len(name), *(len(line[k]) for line in cells)) if cells else len(name)
-        table.add_column(name, justify="left" if k == 0 else "right", no_wrap=True, min_width=width)
+        left = k == 0 or (mixed and k == 1)
+        table.add_column(name, justify="left" if left else "right", no_wrap=True, min_width=width)
     for line in cells:
         table.add_row(*line)
     return table

@@ -3,8 +3,8 @@
 ``common`` (the apps, consoles, shared options, the one error-to-exit-code mapping), ``running`` (start,
 resume, validate), ``inspecting`` (list, status, show, best, lineage, table), ``trials`` (trials next/report),
 ``results`` (export, import, plot, replay, report), ``operating`` (stop, delete, rename, describe, note,
-tag), ``db`` (db upgrade/current); ``--version``. What the commands print is
-rendered by ``campaign.display``; the exit codes are listed in ``common``'s docstring and the README.
+tag), ``db`` (db upgrade/current), ``dashboard`` (the web dashboard); ``--version``. What the commands
+print is rendered by ``campaign.display``; the exit codes are listed in ``common``'s docstring and the README.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from typing import Annotated
 import typer
 
 from campaign import __version__
-from campaign.cli import db, inspecting, operating, results, running, trials
+from campaign.cli import dashboard, db, inspecting, operating, results, running, trials
 from campaign.cli.common import EXIT_REPLAY_DIFFERS, EXIT_SIGNAL, app, err, out
 
 __all__ = ["EXIT_REPLAY_DIFFERS", "EXIT_SIGNAL", "app", "err", "main", "out"]
-_COMMANDS = (db, inspecting, operating, results, running, trials)  # imported for the commands they register
+_COMMANDS = (dashboard, db, inspecting, operating, results, running, trials)  # for the commands they register
 
 
 def _print_version(value: bool) -> None:

@@ -55,16 +55,29 @@ def import_(
 
 @command(app)
 def plot(
-    names: Annotated[list[str], typer.Argument(help="one or more campaigns, drawn on one figure")],
+    names: Annotated[
+        list[str], typer.Argument(help="one or more campaigns: one panel per task, never a shared unit")
+    ],
     out_file: Annotated[Path, typer.Option("--out", help="image file to write (.png)")],
     kind: Annotated[
-        str | None, typer.Option(help="progress | heatmap | sorted [default: progress, sorted for sweeps]")
+        str | None,
+        typer.Option(
+            help="progress | heatmap | scatter | sorted | parallel | importance "
+            "[default: progress; sorted for sweeps; given --x: heatmap for sweeps, else scatter]"
+        ),
     ] = None,
-    x: Annotated[str | None, typer.Option("--x", help="heatmap: parameter across")] = None,
-    y: Annotated[str | None, typer.Option("--y", help="heatmap: parameter up")] = None,
+    x: Annotated[
+        str | None,
+        typer.Option("--x", help="heatmap, scatter: parameter across (without --y: fitness against it)"),
+    ] = None,
+    y: Annotated[str | None, typer.Option("--y", help="heatmap, scatter: parameter up")] = None,
     store: StoreOption = None,
 ) -> None:
-    """Plot campaigns: fitness per generation, a sweep's heatmap over two parameters, or sorted fitness."""
+    """Plot campaigns: best so far per generation, a sweep's heatmap, fitness against parameters (scatter),
+    sorted fitness, parallel coordinates or parameter importance, labelled in the task's fitness and unit.
+
+    A heatmap needs a grid (grid, staged); the continuous values of es and cmaes campaigns get a scatter.
+    """
     from campaign.plots import plot_campaigns
     from campaign.store.engine import open_store
 

@@ -147,6 +147,9 @@ class Trial(Base):
         # Covers the per-generation counts (trials done, successes, failures; pending trials) without
         # reading the rows: generation_summary on a million trials reads this index only.
         Index("ix_trials_generation_status", "generation_id", "status", "success"),
+        # The dashboard's trial table sorted by fitness or by id, paged in the index (revision 0007).
+        Index("ix_trials_campaign_fitness", "campaign_id", "fitness", "id"),
+        Index("ix_trials_campaign_id", "campaign_id", "id"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -170,6 +173,11 @@ class Trial(Base):
     wall_seconds: Mapped[float | None] = mapped_column(Float)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    #: The simulator and device of the outcome (revision 0006): ``"mujoco"``/``"cpu"`` for C MuJoCo,
+    #: ``"mujoco_warp"`` with Warp's device for the batched executor; NULL where not recorded (trials
+    #: finished before 0006, which only C MuJoCo on the CPU simulated; pending trials; a robot's report).
+    backend: Mapped[str | None] = mapped_column(String(40))
+    device: Mapped[str | None] = mapped_column(String(80))
 
 
 #: What a ``campaign note`` may hold, and how many tags a campaign may carry (a tag follows the name rule).

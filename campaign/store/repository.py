@@ -9,6 +9,7 @@ nothing outside the store builds a query. The functions live in modules by job, 
 - ``claims``   trials run on a real robot: claim, report, and the executor's watching for reports;
 - ``reads``    the queries: campaigns, lineage, generations, individuals, trials, counts;
 - ``frames``   whole tables as DataFrames (behind ``campaign.results``); ``imports`` writes an export back.
+- ``dashboard`` the dashboard's reads: aggregated and paged in SQL, in read-only transactions.
 
 Below them: ``models`` (the tables, the trial statuses), ``engine`` (``open_store``, the transaction scope),
 ``connect`` (URLs and engines) and ``migrate`` (schema revisions).
@@ -17,6 +18,31 @@ Below them: ``models`` (the tables, the trial statuses), ``engine`` (``open_stor
 from __future__ import annotations
 
 from campaign.store.claims import ClaimedTrial, Reported, claim_trial, report_trial, reported_outcomes
+from campaign.store.dashboard import (
+    INDEXED_SORTS,
+    PAGE_SIZES,
+    TRIAL_SORTS,
+    UNINDEXED_SORT_LIMIT,
+    CampaignRow,
+    GenerationStats,
+    GridCell,
+    IndividualPoint,
+    IndividualSample,
+    ThresholdCounts,
+    TrialPage,
+    TrialQuery,
+    TrialRow,
+    campaign_rows,
+    child_campaigns,
+    generation_stats,
+    grid_cells,
+    individual_sample,
+    metric_names,
+    parameter_names,
+    repeat_spread,
+    threshold_counts,
+    trial_page,
+)
 from campaign.store.leases import (
     DEFAULT_LEASE_S,
     Lease,
@@ -59,6 +85,7 @@ from campaign.store.reads import (
     require_campaign,
     stored_trials,
     tags,
+    trial_backends,
     trial_counts,
     trial_outcomes,
     trial_rate,
@@ -163,9 +190,34 @@ __all__ = [
     "stored_trials",
     "tag_campaign",
     "tags",
+    "trial_backends",
     "trial_counts",
     "trial_outcomes",
     "trial_rate",
     "trial_scores",
     "utcnow",
+    # the dashboard's reads (campaign.store.dashboard)
+    "INDEXED_SORTS",
+    "UNINDEXED_SORT_LIMIT",
+    "PAGE_SIZES",
+    "TRIAL_SORTS",
+    "CampaignRow",
+    "GenerationStats",
+    "GridCell",
+    "IndividualPoint",
+    "IndividualSample",
+    "ThresholdCounts",
+    "TrialPage",
+    "TrialQuery",
+    "TrialRow",
+    "campaign_rows",
+    "child_campaigns",
+    "generation_stats",
+    "grid_cells",
+    "individual_sample",
+    "metric_names",
+    "parameter_names",
+    "repeat_spread",
+    "threshold_counts",
+    "trial_page",
 ]

@@ -18,6 +18,8 @@ from campaign.store.engine import open_store
 from .campaigns import ES_SPHERE, TASK_CAMPAIGNS, build
 
 runner = CliRunner()
+#: The figures a report shows of an evolutionary campaign, in page order.
+PLOTS_OF_AN_ES_CAMPAIGN = ("progress", "scatter", "parallel", "importance")
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 CHILD = """
@@ -131,8 +133,11 @@ def test_the_report_of_a_child_campaign(results_url: str, tmp_path: Path) -> Non
     dom = open_in_chromium(page, tmp_path)
 
     images = [line.split() for line in dom.probe.strip().splitlines()]
-    assert [i[0] for i in images] == ["plot"]
+    assert [i[0] for i in images] == [f"plot-{kind}" for kind in PLOTS_OF_AN_ES_CAMPAIGN]
     assert all(complete == "true" and int(width) > 0 for _, complete, width in images)
+    text = page.read_text(encoding="utf-8")
+    assert "plot unavailable" not in text, "every view was drawn, none fell back to a placeholder"
+    assert "Fitness: -f(x) (dimensionless)" in text
 
     store = open_store(results_url, create=False)
     generations = repo.generations(store, child.id)
@@ -140,10 +145,13 @@ def test_the_report_of_a_child_campaign(results_url: str, tmp_path: Path) -> Non
     store.dispose()
     rows = dom.tables["generations"]
     assert len(rows) == len(generations) + 1  # the header row has no td cells
+    so_far = -float("inf")
     for row, g in zip(rows[1:], generations, strict=True):
+        assert g.best_fitness is not None
+        so_far = max(so_far, g.best_fitness)
         assert row[0][1] == str(g.number)
-        assert row[3][1] == repr(g.best_fitness) and row[4][1] == repr(g.mean_fitness)
-        assert row[5][1] == str(g.trials_done)
+        assert row[3][1] == repr(g.best_fitness) and row[4][1] == repr(so_far)
+        assert row[5][1] == repr(g.mean_fitness) and row[6][1] == str(g.trials_done)
     assert best is not None
     params = {row[0][0]: row[1][1] for row in dom.tables["best-params"][1:]}
     assert params == {k: repr(v) for k, v in best.params.items()}
@@ -157,7 +165,28 @@ def test_the_report_of_a_nao_campaign_embeds_a_replay_gif(results_url: str, tmp_
     page = report(results_url, info.name, tmp_path / "nao")
     dom = open_in_chromium(page, tmp_path)
     widths = {line.split()[0]: int(line.split()[2]) for line in dom.probe.strip().splitlines()}
-    assert widths == {"plot": widths["plot"], "replay": 320} and widths["plot"] > 0
+    assert list(widths) == [f"plot-{kind}" for kind in PLOTS_OF_AN_ES_CAMPAIGN] + ["replay"]
+    assert widths["replay"] == 320 and all(w > 0 for w in widths.values())
     text = page.read_text(encoding="utf-8")
     assert "data:image/gif;base64," in text
     assert "reproduces the stored outcome bit for bit" in text
+
+
+def test_the_report_of_a_sweep_shows_its_heatmap_and_the_views_of_every_campaign(
+    results_url: str, grid_campaign: repo.CampaignInfo, tmp_path: Path
+) -> None:
+    import base64
+    import re
+
+    text = report(results_url, grid_campaign.name, tmp_path / "grid").read_text(encoding="utf-8")
+    found = re.findall(
+        r"<img class='plot' id='([a-z-]+)' alt='([^']*)' src='data:image/png;base64,([^']+)'", text
+    )
+    ids = [image_id for image_id, _, _ in found]
+    assert ids == ["plot-heatmap", "plot-sorted", "plot-scatter", "plot-parallel", "plot-importance"]
+    for _, _, data in found:
+        assert base64.b64decode(data)[:8] == b"\x89PNG\r\n\x1a\n"
+    captions = dict((image_id, alt) for image_id, alt, _ in found)
+    assert captions["plot-sorted"] == "fitness sorted from worst to best"  # -f(x) is not a speed
+    words = re.sub(r"base64,[^']+", "", text)  # base64 holds any three letters somewhere
+    assert "slowest" not in words and "m/s" not in words

@@ -173,3 +173,26 @@ def test_thresholds_default_from_the_task_and_mixed_defaults_are_refused(url: st
     console = Console(width=200, record=True)
     console.print(render_table([cheetah]))
     assert "forward speed, m/s" in console.export_text()
+
+
+def test_rows_of_different_tasks_name_each_rows_fitness_and_unit(url: str) -> None:
+    run(url, SPHERE)
+    run(url, CHEETAH)
+    store = open_store(url, create=False)
+    try:
+        rows = table_rows(store, ["table_sphere", "table_cheetah"], (0.0,))
+    finally:
+        store.dispose()
+    console = Console(width=200, record=True)
+    console.print(render_table(rows))
+    lines = console.export_text().splitlines()
+    # The title claims no unit for both, and each row says what its numbers are.
+    assert "m/s" not in lines[0] and "bench.sphere, cheetah.run" in lines[0]
+    sphere = next(line for line in lines if "table_sphere" in line)
+    cheetah = next(line for line in lines if "table_cheetah" in line)
+    assert "-f(x)" in sphere and "m/s" not in sphere
+    assert "forward speed (m/s)" in cheetah
+    alone = Console(width=200, record=True)
+    alone.print(render_table(rows[:1]))
+    header = next(line for line in alone.export_text().splitlines() if "configs" in line)
+    assert "m/s" not in alone.export_text() and "fitness" not in header  # one task: the title says it

@@ -268,11 +268,38 @@ TABLES_0004 = ("campaign_requests", "campaign_notes", "campaign_tags")
 COLUMNS_0005 = {"campaigns": ("world_from_individual_id", "world_from"), "generations": ("panel",)}
 
 
-def _models_at_0004() -> MetaData:
-    """The models as they were at 0004: without the columns of 0005 (removed from a copy, with their
-    foreign keys; SQLAlchemy has no public way to drop a column from a Table)."""
+#: The columns revision 0006 added (the backend and device of a trial's outcome).
+COLUMNS_0006 = {"trials": ("backend", "device")}
+
+
+#: The indexes revision 0007 added (the dashboard's trial table).
+INDEXES_0007 = {"trials": ("ix_trials_campaign_fitness", "ix_trials_campaign_id")}
+
+
+def _models_at_0006() -> MetaData:
+    """The models as they were at 0006: without the indexes of 0007."""
     models = _copy_of_models()
-    for name, columns in COLUMNS_0005.items():
+    for name, indexes in INDEXES_0007.items():
+        table = models.tables[name]
+        for index in [i for i in table.indexes if i.name in indexes]:
+            table.indexes.discard(index)
+    return models
+
+
+def _models_at_0005() -> MetaData:
+    """The models as they were at 0005: without the columns of 0006."""
+    return _without_columns(_models_at_0006(), COLUMNS_0006)
+
+
+def _models_at_0004() -> MetaData:
+    """The models as they were at 0004: without the columns of 0005 either."""
+    return _without_columns(_models_at_0005(), COLUMNS_0005)
+
+
+def _without_columns(models: MetaData, removed: dict[str, tuple[str, ...]]) -> MetaData:
+    """``models`` less the ``removed`` columns (with their foreign keys; SQLAlchemy has no public way to drop
+    a column from a Table)."""
+    for name, columns in removed.items():
         table = models.tables[name]
         for column_name in columns:
             column = table.c[column_name]
@@ -414,7 +441,7 @@ def test_0005_adds_the_calibration_columns_and_downgrades(store_url: str) -> Non
         assert "panel" not in {c["name"] for c in inspect(engine).get_columns("generations")}
 
         assert migrate.upgrade(store_url, "0005") == ("0004", "0005")
-        assert _diff(engine, Base.metadata) == []
+        assert _diff(engine, _models_at_0005()) == []
         with engine.connect() as connection:
             row = connection.execute(text("SELECT world_from, world_from_individual_id FROM campaigns")).one()
             assert tuple(row) == (None, None)
@@ -427,6 +454,35 @@ def test_0005_adds_the_calibration_columns_and_downgrades(store_url: str) -> Non
         assert _diff(engine, _models_at_0004()) == []
         with engine.connect() as connection:
             assert connection.execute(text("SELECT name FROM campaigns")).scalars().all() == ["old"]
+            assert connection.execute(text("SELECT count(*) FROM trials_flat")).scalar_one() == 1
+    finally:
+        engine.dispose()
+
+
+def test_0006_adds_the_backend_columns_and_downgrades(store_url: str) -> None:
+    """A store at 0005 with a finished trial upgrades to 0006 (two nullable columns, NULL on the rows there:
+    not recorded, which a simulated trial reads as C MuJoCo on the CPU) and downgrades again, rows kept."""
+    engine = create_store_engine(store_url)
+    try:
+        with migrate.migration_connection(engine) as connection:
+            command.upgrade(migrate.alembic_config(connection), "0005")
+            connection.execute(insert(Campaign), [_campaign_values()])
+            _insert_children(connection, connection.scalar(select(Campaign.id)))
+        assert "backend" not in {c["name"] for c in inspect(engine).get_columns("trials")}
+
+        assert migrate.upgrade(store_url, "0006") == ("0005", "0006")
+        assert _diff(engine, _models_at_0006()) == []
+        with engine.begin() as connection:
+            assert tuple(connection.execute(text("SELECT backend, device FROM trials")).one()) == (None, None)
+            connection.execute(text("UPDATE trials SET backend = 'mujoco_warp', device = 'cuda:0'"))
+            assert connection.execute(text("SELECT count(*) FROM trials_flat")).scalar_one() == 1
+            connection.execute(text("SELECT * FROM generation_summary")).all()
+
+        with migrate.migration_connection(engine) as connection:
+            command.downgrade(migrate.alembic_config(connection), "0005")
+        assert _diff(engine, _models_at_0005()) == []
+        with engine.connect() as connection:
+            assert connection.execute(text("SELECT seed FROM trials")).scalars().all() == [5]
             assert connection.execute(text("SELECT count(*) FROM trials_flat")).scalar_one() == 1
     finally:
         engine.dispose()
