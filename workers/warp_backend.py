@@ -32,7 +32,6 @@ import contextlib
 import functools
 import importlib
 import logging
-import math
 import os
 import sys
 import tempfile
@@ -46,6 +45,7 @@ import mujoco
 import numpy as np
 
 from workers.contract import TrialOutcome, TrialSpec
+from workers.tasks import evaluated
 from workers.tasks.base import Evaluation, TrialTimeoutError
 
 log = logging.getLogger(__name__)
@@ -336,38 +336,9 @@ def step_times(dt: float, nsteps: int) -> np.ndarray:
 
 
 def outcome(spec: TrialSpec, result: Evaluation, wall_s: float, device: str) -> TrialOutcome:
-    """A world's evaluation as an outcome, as ``workers.tasks.run_trial`` makes one (a non-finite fitness
-    or metric is ``diverged``, its non-finite metrics None)."""
-    bad = not math.isfinite(result.fitness) or any(
-        isinstance(v, float) and not math.isfinite(v) for v in result.metrics.values()
-    )
-    if bad:
-        metrics: dict[str, Any] = {
-            k: v if not isinstance(v, float) or math.isfinite(v) else None for k, v in result.metrics.items()
-        }
-        return TrialOutcome(
-            trial_id=spec.trial_id,
-            status="diverged",
-            metrics=metrics,
-            sim_seconds=result.sim_seconds,
-            wall_seconds=wall_s,
-            error="non-finite fitness or metric",
-            attempt=spec.attempt,
-            backend=BACKEND,
-            device=device,
-        )
-    return TrialOutcome(
-        trial_id=spec.trial_id,
-        status="ok",
-        fitness=float(result.fitness),
-        success=bool(result.success),
-        metrics=result.metrics,
-        sim_seconds=result.sim_seconds,
-        wall_seconds=wall_s,
-        attempt=spec.attempt,
-        backend=BACKEND,
-        device=device,
-    )
+    """A world's evaluation as an outcome, by ``workers.tasks.evaluated``'s rule (a non-finite fitness or
+    metric is ``diverged``, its non-finite metrics None)."""
+    return evaluated(spec, result, wall_s, BACKEND, device)
 
 
 def error_text(exc: BaseException) -> str:

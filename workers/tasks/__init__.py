@@ -124,11 +124,18 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
     except Exception as exc:  # noqa: BLE001 - a trial must report, never crash its worker
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         return _failed(spec, "failed", detail, start, *where)
-    wall = time.perf_counter() - start
+    return evaluated(spec, result, time.perf_counter() - start, *where)
+
+
+def evaluated(
+    spec: TrialSpec, result: Evaluation, wall_s: float, backend: str | None, device: str | None
+) -> TrialOutcome:
+    """A task's evaluation as the trial's outcome, by the rule of every executor (``run_trial``'s docstring):
+    a non-finite fitness or metric makes it ``diverged``, with its non-finite metrics None (NaN and infinity
+    are not JSON: they are reported as null, the same on every store)."""
     if not math.isfinite(result.fitness) or any(
         isinstance(v, float) and not math.isfinite(v) for v in result.metrics.values()
     ):
-        # NaN and infinity are not JSON: they are reported as null, the same on every store.
         metrics: dict[str, Any] = {
             k: v if not isinstance(v, float) or math.isfinite(v) else None for k, v in result.metrics.items()
         }
@@ -137,11 +144,11 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
             status="diverged",
             metrics=metrics,
             sim_seconds=result.sim_seconds,
-            wall_seconds=wall,
+            wall_seconds=wall_s,
             error="non-finite fitness or metric",
             attempt=spec.attempt,
-            backend=where[0],
-            device=where[1],
+            backend=backend,
+            device=device,
         )
     return TrialOutcome(
         trial_id=spec.trial_id,
@@ -150,10 +157,10 @@ def run_trial(spec: TrialSpec, observer: Observer | None = None, fps: float = 25
         success=bool(result.success),
         metrics=result.metrics,
         sim_seconds=result.sim_seconds,
-        wall_seconds=wall,
+        wall_seconds=wall_s,
         attempt=spec.attempt,
-        backend=where[0],
-        device=where[1],
+        backend=backend,
+        device=device,
     )
 
 
