@@ -46,7 +46,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -529,16 +529,21 @@ class KeptRay:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        # `ray stop` would stop every Ray of this user on the machine: end only this one's processes
-        pids = self.pids | _tree(str(self.folder))
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            for pid in pids:
-                with contextlib.suppress(OSError):
-                    os.kill(pid, sig)
-            deadline = time.monotonic() + 5
-            while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
-                time.sleep(0.1)
-        shutil.rmtree(self.folder, ignore_errors=True)
+        end_ray(self.folder, self.pids)
+
+
+def end_ray(folder: Path, pids: Iterable[int] = ()) -> None:
+    """End the processes of the Ray whose files are under ``folder`` (and ``pids``), then the folder: ``ray
+    stop`` would stop every Ray of this user on the machine."""
+    every = set(pids) | _tree(str(folder))
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in every:
+            with contextlib.suppress(OSError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + 5
+        while any(Path(f"/proc/{pid}").exists() for pid in every) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def report(name: str, variant: str, rounds: list[Round], workers: int) -> None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -30,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.campaign_overhead import _kind, _processes, _tree
+from bench.campaign_overhead import _kind, _processes, _tree, end_ray
 
 IDLE_S = 5.0
 CALLS = 300
@@ -121,18 +120,7 @@ def kept_ray(folder: Path, lean: bool) -> None:
 
 def end(folder: Path) -> None:
     """End the processes of the Ray under ``folder`` (``ray stop`` would end every Ray of this user)."""
-    import contextlib
-    import signal
-
-    pids = _tree(str(folder))
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        for pid in pids:
-            with contextlib.suppress(OSError):
-                os.kill(pid, sig)
-        deadline = time.monotonic() + 5
-        while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
-            time.sleep(0.1)
-    shutil.rmtree(folder, ignore_errors=True)
+    end_ray(folder)
 
 
 def main() -> None:
