@@ -10,6 +10,14 @@
 const body = document.body;
 const POLL = Math.max(200, Number(body.dataset.poll) || 2000);
 const DATA = JSON.parse(document.getElementById("page-data").textContent);
+// plotly.js comes with `defer` (campaign and compare pages): it runs after this script has sent the page's
+// first reads, so the browser compiles it (about a second on a cold load) while the server answers them.
+// What fetches a figure waits for it only before drawing (``await plotlyReady``).
+const plotlyTag = document.querySelector("script[data-plotly]");
+const plotlyReady = !plotlyTag || window.Plotly ? Promise.resolve() : new Promise((resolve) => {
+  plotlyTag.addEventListener("load", resolve, { once: true });
+  plotlyTag.addEventListener("error", resolve, { once: true });
+});
 const PLOT_CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
 function el(tag, props, ...children) {
@@ -71,6 +79,10 @@ function banner(message) {
 }
 
 function draw(id, figure, emptyText) {
+  if (!window.Plotly) {
+    plotlyReady.then(() => draw(id, figure, emptyText));
+    return;
+  }
   const node = document.getElementById(id);
   if (!node) return;
   if (!figure || !figure.data || figure.data.length === 0) {
@@ -262,6 +274,7 @@ function campaignPage() {
     // quick: without the spread over repeats not computed before (the one read of every trial); when it
     // is missing, the whole document is asked for next and the progress chart drawn again with it
     const doc = await getJSON(`${base}/figures?quick=1&${suffix}`);
+    await plotlyReady;
     performance.mark("dashboard:figures-fetched");
     draw("progress-plot", doc.progress, "No generation has closed yet.");
     performance.mark("dashboard:progress-drawn");
@@ -300,6 +313,7 @@ function campaignPage() {
       return;
     }
     const doc = await getJSON(`${base}/heatmap?x=${encodeURIComponent(x)}&y=${encodeURIComponent(y)}`);
+    await plotlyReady;
     draw("heatmap-plot", doc.cells ? doc.figure : null, "No configuration has a fitness yet.");
   }
 
@@ -485,6 +499,7 @@ function comparePage() {
   only.addEventListener("change", () => last && render());
   every(async () => {
     last = await getJSON(`/api/compare?${query}`);
+    await plotlyReady;
     draw("compare-plot", last.figure, "No generation has closed yet.");
     render();
     markUpdated();
