@@ -37,6 +37,7 @@ itself, for the tests and benchmarks that hold the fast forms against it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -104,21 +105,53 @@ class ServoBank:
     #: The law applied at every physics step is the closed-loop rule with that step's state.
     reference_setpoints = setpoints
 
-    def open_loop_setpoints(self, targets: np.ndarray, dt: float, start: np.ndarray) -> np.ndarray:
+    def open_loop_setpoints(
+        self, targets: np.ndarray, dt: float, start: np.ndarray, *, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """Open loop: setpoints for a (steps x actuators) target sequence applied every ``dt`` seconds.
 
         ``start`` holds the actuators' positions (lengths) when the sequence begins. Returns an array of the
-        same shape; a column whose target never leaves the linear regime of the ideal joint is its targets.
-        Equal, bit for bit, to ``reference_open_loop_setpoints`` (the rule stepped in plain floats over every
-        step), but the scalar rule runs only up to the last step where a target leaves its servo's band: where
-        the law is linear, numpy's linear trajectory (``linear_trajectory``) tells that no later step leaves
-        it and the rest of the setpoints are the targets (for a 25 s Cheetah trial 1.6 % of it instead of
-        3 %).
+        same shape (``out`` if given: it may be ``targets`` itself, shaped in place); a column whose target
+        never leaves the linear regime of the ideal joint is its targets. Equal, bit for bit, to
+        ``reference_open_loop_setpoints`` (the rule stepped in plain floats over every step), but the scalar
+        rule runs only from the first step where a target may leave its servo's band to where it is back in
+        it: one numpy linear trajectory of every column together (``linear_trajectory``) tells where the band
+        may be left, and after each saturated stretch the same trajectory, corrected for the scalar rule's
+        exact position by the decaying term of the linear law, tells whether it is left again (for a 25 s
+        Cheetah trial a few dozen scalar steps of 10,000 per servo).
         """
         targets = np.asarray(targets, dtype=float)
-        out = targets.copy()
-        for col, (p, vmax) in enumerate(zip(self.gain, self.max_velocity, strict=True)):
-            out[:, col] = _column(targets[:, col], dt, p, vmax, float(start[col]))
+        if out is None:
+            out = targets.copy()
+        elif out is not targets:
+            out[...] = targets
+        if targets.shape[0] == 0:
+            return out
+        rates = [p * dt for p in self.gain]
+        linear = [col for col, rate in enumerate(rates) if 0.0 < rate < 1.0]
+        for col in sorted(set(range(len(rates))) - set(linear)):  # no decaying linear law: the plain rule
+            out[:, col] = _rate_limited(
+                targets[:, col], dt, self.gain[col], self.max_velocity[col], float(start[col])
+            )
+        if not linear:
+            return out
+        # the band's edge less the margin within which the numpy trajectory's verdict "linear" is trusted; a
+        # NaN deviation counts as leaving it (``not <=``)
+        limit = np.array([self.bands[col] * (1.0 - MARGIN) for col in linear])
+        columns = targets if len(linear) == targets.shape[1] else targets[:, linear]
+        ideal = linear_trajectory(
+            columns, np.array([rates[col] for col in linear]), np.asarray(start)[linear]
+        )
+        deviation = columns - ideal
+        # flat indices (row * columns + column) of the steps that may leave the band: one pass, no reduction
+        # along the steps (numpy's per-column reductions of a narrow array cost several times more)
+        flagged = np.flatnonzero(~(np.abs(deviation) <= limit[None, :]))
+        which = flagged % len(linear)
+        for i in np.unique(which).tolist():
+            col = linear[i]
+            p, vmax = self.gain[col], self.max_velocity[col]
+            leaves = flagged[which == i] // len(linear)
+            _column(out[:, col], ideal[:, i], deviation[:, i], leaves, dt, p, vmax, float(start[col]))
         return out
 
     def reference_open_loop_setpoints(self, targets: np.ndarray, dt: float, start: np.ndarray) -> np.ndarray:
@@ -130,17 +163,22 @@ class ServoBank:
         return out
 
 
-def _rate_limited(targets: np.ndarray, dt: float, gain: float, vmax: float, r: float) -> np.ndarray:
+def _rate_limited(
+    targets: np.ndarray, dt: float, gain: float, vmax: float, r: float, *, check: bool = True
+) -> np.ndarray:
     """The setpoints of one servo along its ideal trajectory r, r' = clip(P (target - r), +-vmax).
 
     Scalar floats on purpose: a Python loop over floats is several times faster than numpy on one element.
+    ``check=False`` skips the test for a sequence that stays in the band.
     """
     band = vmax / gain
-    low, high = float(np.min(targets)), float(np.max(targets))
-    if high - low <= band and low <= r <= high:
-        # The ideal joint starts between the targets' extremes and they span less than the band: a first-order
-        # lag stays between them, so |target - r| <= band throughout and the setpoints are the targets.
-        return targets
+    if check:
+        low, high = float(np.min(targets)), float(np.max(targets))
+        if high - low <= band and low <= r <= high:
+            # The ideal joint starts between the targets' extremes and they span less than the band: a
+            # first-order lag stays between them, so |target - r| <= band throughout and the setpoints are the
+            # targets.
+            return targets
     a = gain * dt
     step = vmax * dt
     out = targets.tolist()
@@ -157,84 +195,131 @@ def _rate_limited(targets: np.ndarray, dt: float, gain: float, vmax: float, r: f
     return np.asarray(out)
 
 
-#: Steps per block of the linear recursion: c^BLOCK stays far from underflow (c = 1 - P dt = 0.98).
-BLOCK = 128
+#: Steps per block of the linear recursion at most, and the largest c^-block within a block: c^-j scales the
+#: targets up before the cumulative sum and c^j back down after it, so a trajectory value's rounding error is
+#: at most about (steps per block) ulps of the targets' magnitude: at c = 0.98 (P dt = 0.02) a block is 343
+#: steps, an error below 1e-13 of r, four orders below ``MARGIN`` (blocks of 128 steps, c^-128 = 13, gave
+#: the same bound with 2.7 times as many Python iterations of the carry).
+BLOCK = 4096
+GROWTH = 1024.0
 
 
 def linear_trajectory(targets: np.ndarray, a: np.ndarray, start: np.ndarray) -> np.ndarray:
     """r_k (before step k) of r_(k+1) = (1 - a) r_k + a target_k, per column; ``targets`` is (steps x
-    columns).
+    columns), every a in (0, 1).
 
     Within a block, r_(k0+j) = c^j (r_k0 + sum_(i<j) a target_(k0+i) c^-(i+1)) with c = 1 - a: one cumulative
-    sum; across blocks a scalar carry (BLOCK keeps c^-BLOCK small: 13 at c = 0.98)."""
+    sum; across blocks a scalar carry (the block keeps c^-block <= GROWTH)."""
     n, m = targets.shape
-    blocks = -(-n // BLOCK)
-    padded = np.zeros((blocks * BLOCK, m))
-    padded[:n] = targets
-    t = padded.reshape(blocks, BLOCK, m)
     c = 1.0 - np.asarray(a, dtype=float)
-    j = np.arange(BLOCK + 1)[:, None]
-    grow = c[None, :] ** -(j[1:])  # c^-(i+1), (BLOCK, columns)
-    sums = np.zeros((blocks, BLOCK + 1, m))
-    np.cumsum(t * (np.asarray(a)[None, None, :] * grow[None]), axis=1, out=sums[:, 1:])
-    shrink = c[None, :] ** j  # c^j, j = 0..BLOCK
+    block = int(max(1, min(BLOCK, math.floor(math.log(GROWTH) / -math.log(float(np.min(c)))))))
+    blocks = -(-n // block)
+    padded = np.zeros((blocks * block, m))
+    padded[:n] = targets
+    t = padded.reshape(blocks, block, m)
+    j = np.arange(block + 1)[:, None]
+    grow = c[None, :] ** -(j[1:])  # c^-(i+1), (block, columns)
+    grow *= np.asarray(a, dtype=float)[None, :]
+    sums = np.empty((blocks, block + 1, m))
+    sums[:, 0] = 0.0
+    np.multiply(t, grow[None], out=t)
+    np.cumsum(t, axis=1, out=sums[:, 1:])
+    shrink = c[None, :] ** j  # c^j, j = 0..block
     starts = np.empty((blocks, m))
     r = np.asarray(start, dtype=float).copy()
+    last, ends = shrink[block], sums[:, block]
     for b in range(blocks):
         starts[b] = r
-        r = shrink[BLOCK] * (r + sums[b, BLOCK])
-    out = shrink[None, :BLOCK] * (starts[:, None, :] + sums[:, :BLOCK])
-    return out.reshape(blocks * BLOCK, m)[:n]
+        r = last * (r + ends[b])
+    sums = sums[:, :block]
+    sums += starts[:, None, :]
+    sums *= shrink[None, :block]
+    return sums.reshape(blocks * block, m)[:n]
 
 
 #: Saturated stretches of one servo after which the scalar rule runs to the end without further checks.
-SCALAR_AFTER = 3
+SCALAR_AFTER = 16
 #: Relative margin inside the band within which the numpy trajectory's verdict "linear" is trusted: the two
 #: summation orders differ by about 1e-16 of r, so no decision of the scalar rule can differ beyond it.
 MARGIN = 1e-9
+#: The correction of the numpy trajectory for the scalar rule's position after a stretch is followed until it
+#: is below this fraction of the margin: beyond it the uncorrected verdict holds (the band minus the margin
+#: plus this remainder is still inside the band).
+NEGLIGIBLE = 1e-2
+#: Steps read from numpy into floats at a time within a saturated stretch (most stretches are a few dozen).
+STRETCH_READ = 64
 
 
-def _column(t: np.ndarray, dt: float, gain: float, vmax: float, r: float) -> np.ndarray:
-    """One servo's setpoints along its ideal trajectory r, r' = clip(P (target - r), +-vmax), from r = start.
+def _column(
+    out: np.ndarray,
+    ideal: np.ndarray,
+    deviation: np.ndarray,
+    leaves: np.ndarray,
+    dt: float,
+    gain: float,
+    vmax: float,
+    r: float,
+) -> None:
+    """One servo's setpoints along its ideal trajectory r, r' = clip(P (target - r), +-vmax), from r = start,
+    written into ``out`` (its targets on entry).
 
-    The scalar rule is ``_rate_limited``'s, operation for operation, and it runs without a gap from
-    the first step: r is always its exact value. numpy only answers, from the scalar rule's current r, whether
-    any later step leaves the band; where none does, the rest of the setpoints are the targets."""
+    ``ideal`` is ``linear_trajectory`` of the targets from the start, ``deviation`` the targets less it and
+    ``leaves`` the steps where it may be outside the band (ascending). The scalar rule is ``_rate_limited``'s,
+    operation for operation, and it runs without a gap from the first step: r is always its exact value.
+    numpy only answers, from the scalar rule's current r at step k, whether any later step leaves the band:
+    the linear law from r is the numpy trajectory plus (r - ideal_k) c^j (c = 1 - P dt), a correction
+    followed until it is negligible against the margin; beyond that the precomputed ``leaves`` answer. Where
+    no later step leaves it, the rest of the setpoints are the targets."""
     band, a, step = vmax / gain, gain * dt, vmax * dt
-    coefficient = np.array([a])
-    out = t.copy()
-    values = t.tolist()
-    n = len(values)
+    c = 1.0 - a
+    limit = band * (1.0 - MARGIN)
+    negligible = band * MARGIN * NEGLIGIBLE
+    n = out.shape[0]
+    powers: np.ndarray = np.ones(0)  # c^j, j = 0, 1, ..., as far as a correction has been followed
     k, stretches = 0, 0
     while k < n:
         if stretches < SCALAR_AFTER:
-            ideal = linear_trajectory(t[k:, None], coefficient, np.array([r]))[:, 0]
-            near = np.flatnonzero(np.abs(t[k:] - ideal) > band * (1.0 - MARGIN))
-            if near.size == 0:
-                return out  # no later step leaves the band: the setpoints from k on are the targets
+            delta = r - float(ideal[k])  # 0 at the start: the trajectory's first row is the start itself
+            window = 0
+            if abs(delta) > negligible:
+                window = min(n - k, math.ceil(math.log(negligible / abs(delta)) / math.log(c)) + 1)
+            if window > powers.size:
+                powers = c ** np.arange(window)
+            corrected = deviation[k : k + window] - delta * powers[:window]
+            near = np.flatnonzero(~(np.abs(corrected) <= limit))
+            if near.size:
+                stop = k + int(near[0])
+            else:
+                later = int(np.searchsorted(leaves, k + window))
+                if later == leaves.size:
+                    return  # no later step leaves the band: the setpoints from k on are the targets
+                stop = int(leaves[later])
             stretches += 1
             # the scalar rule up to that step (linear there), then through the stretch outside the band
-            stop = k + int(near[0])
-        else:
-            stop = n
-        while k < stop:
-            r += a * (values[k] - r)
-            k += 1
-        while k < n:
-            e = values[k] - r
-            if e > band:
-                out[k] = r + band
-                r += step
-            elif e < -band:
-                out[k] = r - band
-                r -= step
-            else:
-                r += a * e
-                if stretches < SCALAR_AFTER:
+            for value in out[k:stop].tolist():
+                r += a * (value - r)
+            k = stop
+            while k < n:
+                values = out[k : k + STRETCH_READ].tolist()
+                for value in values:
+                    e = value - r
+                    if e > band:
+                        out[k] = r + band
+                        r += step
+                    elif e < -band:
+                        out[k] = r - band
+                        r -= step
+                    else:
+                        r += a * e
+                        k += 1
+                        break
                     k += 1
-                    break
-            k += 1
-    return out
+                else:
+                    continue
+                break
+        else:
+            out[k:] = _rate_limited(out[k:], dt, gain, vmax, r, check=False)
+            return
 
 
 def tick_setpoints(targets: list[float], positions: list[float], bands: list[float]) -> list[float]:

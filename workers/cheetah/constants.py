@@ -53,8 +53,11 @@ BOUNDS: dict[str, tuple[float, float, str]] = {
 
 #: A trial counts as tipped over once the body's up axis leans more than this from the vertical.
 TIP_ANGLE_DEG = 60.0
-#: Simulated seconds per rollout chunk: the health and deadline checks run between chunks.
-CHUNK_S = 2.5
+#: Simulated seconds per rollout chunk: the health and deadline checks run between chunks. Two chunks per 25 s
+#: trial (each about 0.12 s of CPU on the 2-core reference machine, so a deadline is seen within a fraction
+#: of a second); the chunks carry the warm start, so their length cannot change a trajectory (tests), only
+#: the Python work between them (ten 2.5 s chunks cost about 0.3 % of a trial, issue 17).
+CHUNK_S = 12.5
 
 #: The speeds of the report's Table 3 (section 8.6), m/s: the task's default ``table_thresholds``.
 TABLE3_THRESHOLDS: tuple[float, ...] = (0.09, 0.12, 0.15, 0.18)

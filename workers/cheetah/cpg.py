@@ -226,12 +226,54 @@ def servo_commands(
     y < 0 half-cycle that Eq. 3 runs at omega_swing. ``"omega_stance"`` mirrors the mapping (x -> -x) so that
     the leg is on the ground during the y > 0 half-cycle, the one Eq. 3 names stance.
     """
+    xn, knee = _normalised_and_knee(network, x, y, min_retract, max_retract, stance_frequency)
+    return hip_commands(xn, amplitude, offset_fore, offset_hind), knee
+
+
+def _normalised_and_knee(
+    network: HopfNetwork,
+    x: np.ndarray,
+    y: np.ndarray,
+    min_retract: float,
+    max_retract: float,
+    stance_frequency: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The part of ``servo_commands`` that the hip amplitude and offsets leave alone: x normalised (and
+    mirrored) for the hip rule, and the knee commands."""
     if stance_frequency not in STANCE_FREQUENCIES:
         raise ValueError(f"stance_frequency must be one of {', '.join(STANCE_FREQUENCIES)}")
     dx, _ = network.derivatives(np.asarray(x), np.asarray(y))
     scale = (1.0 if stance_frequency == "omega_swing" else -1.0) / math.sqrt(network.mu)
     xn = np.asarray(x) * scale
-    return (
-        hip_commands(xn, amplitude, offset_fore, offset_hind),
-        knee_commands(xn, dx * scale, min_retract, max_retract),
+    return xn, knee_commands(xn, dx * scale, min_retract, max_retract)
+
+
+@functools.lru_cache(maxsize=32)
+def actuated_commands(
+    network: HopfNetwork,
+    n_settle: int,
+    n_total: int,
+    dt: float,
+    substeps: int,
+    min_retract: float,
+    max_retract: float,
+    stance_frequency: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``servo_commands``' amplitude-free part for the actuated rows ``n_settle:n_total`` of ``trajectory``:
+    (x normalised for ``hip_commands``, the knee commands), cached per process beside the trajectory. A
+    sweep's configurations that share (gait, omega_swing, omega_stance) and the options differ only in the
+    hip rule's amplitude and offsets, which is all that is left to compute per trial; the values are those
+    ``servo_commands`` computes from the same rows, bit for bit. The arrays are read-only."""
+    x, y = trajectory(network, n_total, dt, substeps)
+    xn, knee = _normalised_and_knee(
+        network, x[n_settle:n_total], y[n_settle:n_total], min_retract, max_retract, stance_frequency
     )
+    xn.setflags(write=False)
+    knee.setflags(write=False)
+    return xn, knee
+
+
+def cache_clear() -> None:
+    """Forget the cached CPG trajectories and their commands (a cold trial integrates the CPG again)."""
+    trajectory.cache_clear()
+    actuated_commands.cache_clear()

@@ -303,6 +303,12 @@ def _offset_torso_mass(spec: mujoco.MjSpec, torso_mass: float, offset_x: float) 
 
 
 def indices(model: mujoco.MjModel) -> CheetahIndices:
+    """The model's addresses, read once per model object (models from ``load_model`` live on)."""
+    return _indices(id(model), model)
+
+
+@functools.lru_cache(maxsize=16)
+def _indices(model_id: int, model: mujoco.MjModel) -> CheetahIndices:
     def act(name: str) -> int:
         return int(model.actuator(name).id)
 

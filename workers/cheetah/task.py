@@ -25,6 +25,7 @@ playback), ``fitness.py`` (the score of a rollout).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from typing import Any, ClassVar
@@ -39,8 +40,8 @@ from workers.cheetah.cpg import (
     MIN_RETRACT,
     STANCE_FREQUENCIES,
     HopfNetwork,
-    servo_commands,
-    trajectory,
+    actuated_commands,
+    hip_commands,
 )
 from workers.cheetah.fitness import evaluation
 from workers.cheetah.model import CALIBRATION, CheetahWorld, indices, load_model, servo_bank
@@ -181,8 +182,8 @@ class CheetahRun(Task):
         # While the CPG settles every target is 0, which is where the servos start (hips at 0, springs relaxed
         # at qpos0): the law's ideal trajectory stays there and the setpoints are the targets, so only the
         # actuated rows are shaped (the result is the whole sequence's shaping, bit for bit; tests)
-        controls = targets.copy()
-        controls[n_settle:] = self._setpoints(model, targets[n_settle:])
+        controls = targets  # a new array of ``_targets``: shaped in place
+        self._setpoints(model, controls[n_settle:])
         return controls, n_settle
 
     def _targets(
@@ -196,23 +197,26 @@ class CheetahRun(Task):
         n_settle = round(opts["settle_s"] / dt)
         n_total = n_settle + round(opts["actuate_s"] / dt)
         network = HopfNetwork(opts["gait"], float(params["omega_swing"]), float(params["omega_stance"]))
-        x, y = trajectory(network, n_total, dt, opts["cpg_substeps"])
-        # the command applied during step k is computed from the CPG state at time k * dt
-        mapping = {
-            "amplitude": float(params["amplitude"]),
-            "offset_fore": float(params["offset_fore"]),
-            "offset_hind": float(params["offset_hind"]),
-            "min_retract": opts["min_retract"],
-            "max_retract": opts["max_retract"],
-            "stance_frequency": opts["stance_frequency"],
-        }
-        hip, knee = servo_commands(network, x[n_settle:n_total], y[n_settle:n_total], **mapping)
-        idx = indices(model)
-        hips, knees = list(idx.hip_ctrl), list(idx.knee_ctrl)
+        # the command applied during step k is computed from the CPG state at time k * dt; the CPG trajectory
+        # and the commands that do not depend on amplitude and offsets are cached per process (``cpg``)
+        xn, knee = actuated_commands(
+            network,
+            n_settle,
+            n_total,
+            dt,
+            opts["cpg_substeps"],
+            opts["min_retract"],
+            opts["max_retract"],
+            opts["stance_frequency"],
+        )
+        hip = hip_commands(
+            xn, float(params["amplitude"]), float(params["offset_fore"]), float(params["offset_hind"])
+        )
+        hips, knees, low, high = _target_columns(model)
         targets = np.zeros((n_total, model.nu))
         # the hip commands are clipped to the joint's range (the servo's travel), the knee's are compressions
-        low, high = model.jnt_range[[model.jnt_qposadr.tolist().index(q) for q in idx.hip_qpos]].T
-        targets[n_settle:, hips] = np.clip(hip, low, high)
+        np.clip(hip, low, high, out=hip)
+        targets[n_settle:, hips] = hip
         targets[n_settle:, knees] = knee
         return targets, n_settle
 
@@ -220,9 +224,11 @@ class CheetahRun(Task):
     def _setpoints(model: mujoco.MjModel, targets: np.ndarray) -> np.ndarray:
         """The servo law's open-loop setpoints (``ServoBank.open_loop_setpoints``) for a whole target
         sequence, from the model's initial state: hip angles 0, spring compressions 0 (the springs' relaxed
-        lengths are those at qpos0)."""
+        lengths are those at qpos0). Written into ``targets`` (returned)."""
         bank = servo_bank(model)
-        return bank.open_loop_setpoints(targets, float(model.opt.timestep), initial_positions(model))
+        return bank.open_loop_setpoints(
+            targets, float(model.opt.timestep), initial_positions(model), out=targets
+        )
 
     def model_digest(self, *, options: dict[str, Any], world: dict[str, Any]) -> str:
         """SHA-256 over the compiled model of the resolved world and the canonical JSON of the resolved world
@@ -247,6 +253,32 @@ class CheetahRun(Task):
         digest.update(b"\0")
         digest.update(settings.encode())
         return digest.hexdigest()
+
+
+def _columns(ids: tuple[int, ...]) -> slice | list[int]:
+    """``ids`` as a slice where they are consecutive (the same elements, without fancy indexing)."""
+    if list(ids) == list(range(ids[0], ids[0] + len(ids))):
+        return slice(ids[0], ids[0] + len(ids))
+    return list(ids)
+
+
+@functools.lru_cache(maxsize=16)
+def _target_columns_of(
+    model_id: int, model: mujoco.MjModel
+) -> tuple[slice | list[int], slice | list[int], np.ndarray, np.ndarray]:
+    del model_id  # the key: models from ``load_model`` live on, and a model is read-only to its users
+    idx = indices(model)
+    low, high = model.jnt_range[[model.jnt_qposadr.tolist().index(q) for q in idx.hip_qpos]].T
+    low.setflags(write=False)
+    high.setflags(write=False)
+    return _columns(idx.hip_ctrl), _columns(idx.knee_ctrl), low, high
+
+
+def _target_columns(
+    model: mujoco.MjModel,
+) -> tuple[slice | list[int], slice | list[int], np.ndarray, np.ndarray]:
+    """The hip and knee columns of the control sequence and the hips' joint ranges (low, high), per model."""
+    return _target_columns_of(id(model), model)
 
 
 RUN = CheetahRun()
