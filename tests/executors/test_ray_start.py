@@ -176,6 +176,7 @@ seed = 5
 name = "bench.sphere"
 dimensions = 2
 delay_s = 0.01
+hold_dir = "{gate}"
 
 [strategy]
 kind = "es"
@@ -204,27 +205,34 @@ def _generations(url: str) -> int:
 
 @pytest.mark.ray
 def test_a_coordinator_stopped_while_ray_starts_stops_cleanly_then_resumes(  # type: ignore[no-untyped-def]
-    tmp_path: Path, ray_tmp: Path, snapshot, reference
+    tmp_path: Path, ray_tmp: Path, snapshot, reference, held_run
 ) -> None:
     """SIGTERM once the first generation is written, which the coordinator does while Ray starts on the
     executor's thread: the coordinator's own handler still answers it (exit 143, the resume hint), not
     Ray's, and the resume gives the uninterrupted run's store. (SIGINT takes the same path; Ray installs
-    nothing for it; tests/cli/test_interrupt.py stops a running campaign with both.)"""
+    nothing for it; tests/cli/test_interrupt.py stops a running campaign with both.) Every trial waits at the
+    turnstile (tests/conftest.py) until the coordinator has said it took the signal, so the run cannot end
+    first, however fast Ray starts."""
     sig = signal.SIGTERM
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    text = SPEC.replace("{gate}", str(gate))
     path = tmp_path / "c.toml"
-    path.write_text(SPEC)
+    path.write_text(text)
     url = f"sqlite:///{tmp_path / 'store.db'}"
-    command = [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", url]
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = held_run(path, url, gate)
     deadline = time.monotonic() + 120
-    while _generations(url) < 1 and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert proc.poll() is None, "the campaign ended before it could be stopped"
-    proc.send_signal(sig)
-    _, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 143, stderr
+    while _generations(url) < 1 and run.proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)  # polls the store for the first generation's rows
+    assert run.proc.poll() is None and _generations(url) >= 1, run.stderr
+    run.proc.send_signal(sig)
+    run.wait_for_line(f"stopping ({sig.name})")
+    run.release()
+    assert run.finish() == 143, run.stderr
+    stderr = run.stderr
     assert f"stopped by {sig.name}" in stderr and f"campaign start {path}" in stderr
+    command = [sys.executable, "-m", "campaign.cli", "start", str(path), "--store", url]
     resumed = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert "ray: started a local Ray for this campaign" in resumed.stdout, "the log says which Ray it used"
-    assert snapshot(url) == reference(SPEC)
+    assert snapshot(url) == reference(text)
