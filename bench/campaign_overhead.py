@@ -512,16 +512,8 @@ class KeptRay:
         self.pids: set[int] = set()
 
     def __enter__(self) -> KeptRay:
-        ray = str(Path(sys.executable).with_name("ray"))
-        with socket.socket() as probe:  # a free port: another user's service may hold Ray's default
-            probe.bind(("127.0.0.1", 0))
-            port = probe.getsockname()[1]
         start = time.perf_counter()
-        subprocess.run(
-            [ray, "start", "--head", f"--port={port}", f"--num-cpus={self.workers}",
-             "--include-dashboard=false", "--disable-usage-stats"],
-            env=self.env, check=True, capture_output=True, text=True,
-        )  # fmt: skip
+        start_head(self.folder, self.workers)
         self.pids = _tree(str(self.folder))
         print(
             f"  kept Ray: `ray start --head` took {time.perf_counter() - start:.2f} s (once, not per round)"
@@ -530,6 +522,24 @@ class KeptRay:
 
     def __exit__(self, *exc: object) -> None:
         end_ray(self.folder, self.pids)
+
+
+def start_head(folder: Path, workers: int, extra: Sequence[str] = ()) -> None:
+    """``ray start --head`` with its files under ``folder``, on a free port (another user's service may hold
+    Ray's default). Ray 2.59+ runs local instances with token authentication, and ``ray start`` (unlike
+    ``ray.init``) refuses to make the token: on a machine that has never run a Ray it is made first, in
+    ``~/.ray/auth_token`` where every Ray of this user finds it."""
+    ray = str(Path(sys.executable).with_name("ray"))
+    env = dict(os.environ, RAY_TMPDIR=str(folder))
+    subprocess.run([ray, "get-auth-token", "--generate"], env=env, check=True, capture_output=True)
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    subprocess.run(
+        [ray, "start", "--head", f"--port={port}", f"--num-cpus={workers}", "--include-dashboard=false",
+         "--disable-usage-stats", *extra],
+        env=env, check=True, capture_output=True, text=True,
+    )  # fmt: skip
 
 
 def end_ray(folder: Path, pids: Iterable[int] = ()) -> None:

@@ -9,12 +9,15 @@ Ray of the machine is met:
 * ``own``: what it does now for a Ray it starts (``OWN_SYSTEM_CONFIG``: workers at the driver's niceness, no
   metrics; usage statistics off);
 * ``kept``: joining a Ray that ``ray start --head`` left running (its start not counted);
-* ``kept-lean``: the same, the kept Ray started with ``--no-monitor --include-log-monitor=false``.
+* ``kept-lean``: the same, the kept Ray started with ``--no-monitor --include-log-monitor=false``;
+* ``kept-events``: ``kept`` with the driver keeping its task events (``DRIVER_ENVIRONMENT`` left out), as
+  before issue 17: its disconnect waits to flush them.
 
 Per variant: ``ray.init``'s wall, two actors' readiness, the CPU seconds each process kind used by then (the
 driver and everything it started; for a kept Ray, the cluster's processes too), their CPU over the next
 ``IDLE_S`` seconds with nothing to do, and the round trip of ``CALLS`` sequential actor calls with and
-without task events (``enable_task_events``). The machine is noisy: compare variants of one run.
+without task events (``enable_task_events``), and the driver's ``ray.shutdown`` (for a Ray of its own, the
+instance's end; for a kept one, the disconnect). The machine is noisy: compare variants of one run.
 """
 
 from __future__ import annotations
@@ -22,14 +25,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from bench.campaign_overhead import _kind, _processes, _tree, end_ray
+from bench.campaign_overhead import _kind, _processes, _tree, end_ray, start_head
 
 IDLE_S = 5.0
 CALLS = 300
@@ -41,7 +43,7 @@ def probe(variant: str) -> dict[str, object]:
 
     import ray
 
-    from campaign.executors.ray_executor import OWN_SYSTEM_CONFIG
+    from campaign.executors.ray_executor import DRIVER_ENVIRONMENT, OWN_SYSTEM_CONFIG
 
     def cpu_by_kind() -> dict[str, float]:
         procs = _processes()
@@ -54,6 +56,8 @@ def probe(variant: str) -> dict[str, object]:
                 out[kind] = out.get(kind, 0.0) + procs[pid][1]
         return out
 
+    if variant not in ("before", "kept-events"):
+        os.environ.update(DRIVER_ENVIRONMENT)
     before = cpu_by_kind()
     quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
     start = time.perf_counter()
@@ -88,7 +92,9 @@ def probe(variant: str) -> dict[str, object]:
         for _ in range(CALLS):
             ray.get(actor.nice.remote())
         trips[label] = (time.perf_counter() - begin) / CALLS * 1e3
+    begin = time.perf_counter()
     ray.shutdown()
+    shutdown = time.perf_counter() - begin
 
     def delta(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
         return {
@@ -102,20 +108,13 @@ def probe(variant: str) -> dict[str, object]:
         "start_cpu": delta(before, started),
         "idle_cpu": delta(started, idle),
         "trip_ms": trips,
+        "shutdown_s": shutdown,
     }
 
 
 def kept_ray(folder: Path, lean: bool) -> None:
-    """``ray start --head`` under ``folder`` (a free port: another service may hold Ray's default)."""
-    with socket.socket() as free:
-        free.bind(("127.0.0.1", 0))
-        port = free.getsockname()[1]
-    command = [str(Path(sys.executable).with_name("ray")), "start", "--head", f"--port={port}"]
-    command += ["--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"]
-    if lean:
-        command += ["--no-monitor", "--include-log-monitor=false"]
-    env = dict(os.environ, RAY_TMPDIR=str(folder))
-    subprocess.run(command, env=env, check=True, capture_output=True)
+    """``ray start --head`` under ``folder``; ``lean``: without its autoscaler monitor and log monitor."""
+    start_head(folder, 2, ["--no-monitor", "--include-log-monitor=false"] if lean else [])
 
 
 def end(folder: Path) -> None:
@@ -133,7 +132,7 @@ def main() -> None:
         return
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
     for repeat in range(args.repeats):
-        for variant in ("before", "own", "kept", "kept-lean"):
+        for variant in ("before", "own", "kept", "kept-lean", "kept-events"):
             folder = Path(tempfile.mkdtemp(prefix="rs", dir="/tmp"))
             try:
                 if variant.startswith("kept"):
@@ -152,6 +151,7 @@ def main() -> None:
                 f"{sum(start_cpu.values()):.2f} s  idle CPU over {IDLE_S:.0f} s "
                 f"{sum(idle_cpu.values()):.2f} s  "
                 + "  ".join(f"{k} {v:.2f} ms/call" for k, v in got["trip_ms"].items())
+                + f"  shutdown {got['shutdown_s']:.2f} s"
             )
             print(f"      start CPU by process: {json.dumps(dict(sorted(start_cpu.items())))}")
             print(f"      idle CPU by process:  {json.dumps(dict(sorted(idle_cpu.items())))}")

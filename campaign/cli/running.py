@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import signal
 from pathlib import Path
@@ -94,26 +95,32 @@ def _run(
     adopt_model: bool = False,
 ) -> None:
     from campaign.display import make_progress, print_summary
-    from campaign.executors.registry import ExecutorSettings, make_executor
+    from campaign.executors.registry import ExecutorSettings, make_executor, needs_store
     from campaign.loop import CampaignRunner, Interrupted, StopFlag
     from campaign.store.engine import display_url, open_store, resolve_url
 
     check_executor(executor_kind)
     _refuse_before_creating(spec, store_url)
-    store = open_store(store_url, create=True)
     flag = StopFlag()
     flag.on_set.append(lambda: _say_stopping(flag.signal_name))
     previous = _install_signals(flag)
     kind = executor_kind or spec.execution.executor
+    store = None
     try:
         with make_progress(out, spec) as progress:
-            progress.message(
-                f"campaign {spec.name}: store {display_url(resolve_url(store_url))}, executor {kind}"
-            )
             settings = ExecutorSettings(
-                spec=spec, workers=workers, address=address, verbose=verbose, store=store, progress=progress
+                spec=spec, workers=workers, address=address, verbose=verbose, progress=progress
             )
+            if needs_store(kind):
+                store = open_store(store_url, create=True)
+                settings = dataclasses.replace(settings, store=store)
             with make_executor(kind, settings) as executor:
+                executor.prepare_early()  # a kept Ray's actors come up while the store opens
+                if store is None:
+                    store = open_store(store_url, create=True)
+                progress.message(
+                    f"campaign {spec.name}: store {display_url(resolve_url(store_url))}, executor {kind}"
+                )
                 runner = CampaignRunner(
                     store, spec, executor, progress=progress, stop_flag=flag, adopt_model=adopt_model
                 )
@@ -126,6 +133,7 @@ def _run(
         raise typer.Exit(EXIT_SIGNAL.get(stop.signal_name, 130)) from None
     finally:
         _restore_signals(previous)
+    assert store is not None  # opened before the runner ran
     info = result.campaign
     print_summary(out, store, info)
     verb = "resumed and finished" if result.resumed else "finished"

@@ -6,6 +6,7 @@ from campaign.executors.registry import (
     executor_kinds,
     get_executor,
     make_executor,
+    needs_store,
     register,
 )
 
@@ -15,5 +16,6 @@ __all__ = [
     "executor_kinds",
     "get_executor",
     "make_executor",
+    "needs_store",
     "register",
 ]

@@ -51,6 +51,12 @@ class Executor(abc.ABC):
         its actors), so that it overlaps the coordinator's own start; ``run`` waits for it. The default is
         an intentional no-op (an executor that starts nothing need not override it)."""
 
+    def prepare_early(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
+        """``prepare``'s part that is cheap to undo, called before the coordinator opens its store (which may
+        yet hold nothing to run: a finished campaign, another coordinator's lease). The ray executor joins a
+        Ray that runs already here, so that its actors come up during the coordinator's own start; starting
+        a Ray of its own waits for ``prepare``. The default is an intentional no-op."""
+
     def cancel(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Stop dispatching new trials; the running ``run`` returns soon after. The default is an intentional
         no-op (an executor with nothing to stop need not override it)."""

@@ -15,6 +15,9 @@ Design, in the order a trial meets it:
 * **Starting early.** ``prepare`` starts Ray and the actors on a thread of their own, so that Ray's start
   (seconds) overlaps the coordinator's own (the campaign's preparation, its lease, writing the first
   generation); ``run`` waits for it, and puts the coordinator's SIGINT/SIGTERM handlers back (``_init_ray``).
+  A Ray that runs already (a kept one, a cluster) is joined earlier still, by ``prepare_early``, before the
+  coordinator opens its store: joining costs tens of milliseconds, but the actors' processes take most of a
+  second to come up, and they do so beside the coordinator's start instead of after it.
 * **Priority.** Ray renices its workers to +15 unless its ``worker_niceness`` says otherwise, which leaves
   the trials the CPU that nothing else wants (on a laptop, whatever else runs; on a shared machine, every
   other user). Each actor's readiness probe brings its niceness down to the driver's where the system
@@ -94,6 +97,11 @@ START_TIMEOUT_S = 120.0
 #: statistics even without a dashboard, the autoscaler monitor and the log monitor) costs about 1.5 CPU-s at
 #: the start and next to nothing afterwards (``python -m bench.ray_start_cost``).
 OWN_SYSTEM_CONFIG: dict[str, Any] = {"worker_niceness": 0, "enable_metrics_collection": False}
+#: Ray's settings for the driver (the coordinator), read from its environment by ``ray.init``.
+#: ``task_events_report_interval_ms`` 0: the driver keeps no task events (the actors' calls send none
+#: already: ``enable_task_events``), and so its disconnect no longer waits about 0.25 s to flush them at the
+#: end of every campaign (``bench/ray_start_cost.py`` prints the disconnect).
+DRIVER_ENVIRONMENT: dict[str, str] = {"RAY_task_events_report_interval_ms": "0"}
 #: How long the GCS of a kept Ray (``ray start --head``) may take to accept a connection before its address
 #: file is taken for the leftover of a Ray that is gone.
 PROBE_S = 0.5
@@ -197,6 +205,8 @@ class RayExecutor(Executor):
         self._started = threading.Event()
         self._release = threading.Event()
         self._start_error: BaseException | None = None
+        #: The kept Ray ``prepare_early`` found (its address answered), for the start it began.
+        self._kept_address: str | None = None
         self._start_began: float | None = None
         self._handlers: dict[signal.Signals, Any] = {}
         self._said: str | None = None
@@ -220,6 +230,11 @@ class RayExecutor(Executor):
         """Trials sent to workers and not yet answered."""
         return self._in_flight
 
+    @property
+    def start_begun(self) -> bool:
+        """Whether Ray's start (or join) has begun: by ``prepare``, ``prepare_early`` or a first ``run``."""
+        return self._starter is not None or self._actor_class is not None
+
     def worker_pids(self) -> list[int]:
         """Process ids of the actors that are up (for diagnostics and crash tests)."""
         return [slot.pid for slot in self._slots if slot.pid is not None]
@@ -240,6 +255,30 @@ class RayExecutor(Executor):
         self._release.clear()
         self._starter = threading.Thread(target=self._start_in_background, name="ray-start", daemon=True)
         self._starter.start()
+
+    def prepare_early(self) -> None:
+        """``prepare`` if the executor will join a Ray that runs already (``address``, a kept Ray of this
+        machine, this process's own), which is cheap to leave again should the campaign have nothing to
+        run; a Ray of its own starts only at ``prepare``, once the campaign holds its lease."""
+        if self._actor_class is not None or self._starter is not None:
+            return
+        ray = sys.modules.get("ray")
+        if (ray is not None and ray.is_initialized()) or self.address not in (None, "local"):
+            self._begin()
+        elif self.address is None:
+            self._kept_address = kept_ray_address()
+            if self._kept_address is not None:
+                self._begin()
+
+    def _begin(self) -> None:
+        """``prepare``'s start, with Ray imported on this thread first: imported on the starter thread, it
+        would share the interpreter with the coordinator's own imports (the store's), and the join would
+        begin only after them."""
+        import ray  # noqa: F401 - imported here for its cost's sake
+
+        import workers.actor  # noqa: F401
+
+        self.prepare()
 
     def run(self, specs: Iterable[TrialSpec]) -> Iterator[TrialOutcome | Retry]:
         self._cancelled = False
@@ -436,13 +475,15 @@ class RayExecutor(Executor):
         }
         address = self.address
         if address is None:
-            address = kept_ray_address()
+            address, self._kept_address = self._kept_address or kept_ray_address(), None
             if address is not None:
-                ray.init(address=address, **quiet)
+                with _environ(DRIVER_ENVIRONMENT):
+                    ray.init(address=address, **quiet)
                 self.ray_origin = "kept"
                 return f"joined the Ray kept running on this machine at {address} (`ray stop` ends it)"
         elif address != "local":
-            ray.init(address=address, **quiet)
+            with _environ(DRIVER_ENVIRONMENT):
+                ray.init(address=address, **quiet)
             self.ray_origin = "cluster"
             return f"joined the Ray cluster at {address}"
         # Workers of a local instance inherit the raylet's environment: make this checkout's packages
@@ -452,13 +493,12 @@ class RayExecutor(Executor):
 
         root = os.path.dirname(os.path.dirname(os.path.abspath(workers.__file__)))
         changes = {
+            **DRIVER_ENVIRONMENT,
             "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p),
             "RAY_USAGE_STATS_ENABLED": "0",
         }
-        saved = {key: os.environ.get(key) for key in changes}
-        os.environ.update(changes)
         cpus = self.workers or os.cpu_count() or 1
-        try:
+        with _environ(changes):
             ray.init(
                 address="local",
                 num_cpus=cpus,
@@ -466,12 +506,6 @@ class RayExecutor(Executor):
                 _system_config=OWN_SYSTEM_CONFIG,
                 **quiet,
             )
-        finally:
-            for key, value in saved.items():
-                if value is None:
-                    os.environ.pop(key, None)
-                else:
-                    os.environ[key] = value
         self.ray_origin = "started"
         return f"started a local Ray for this campaign ({cpus} CPUs)"
 
@@ -813,6 +847,21 @@ def kept_ray_address(probe_s: float = PROBE_S) -> str | None:
     except OSError:
         log.info("ray executor: %s names %s, which does not answer; starting a Ray", ray_temp_dir(), address)
         return None
+
+
+@contextlib.contextmanager
+def _environ(changes: dict[str, str]) -> Iterator[None]:
+    """This process's environment with ``changes``, put back as it was afterwards."""
+    saved = {key: os.environ.get(key) for key in changes}
+    os.environ.update(changes)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 @contextlib.contextmanager

@@ -42,6 +42,7 @@ class ExecutorSettings:
 Factory = Callable[[ExecutorSettings], "Executor"]
 
 _FACTORIES: dict[str, Factory] = {}
+_NEEDS_STORE: set[str] = set()
 
 
 class UnknownExecutorError(UsageError):
@@ -52,16 +53,26 @@ class UnknownExecutorError(UsageError):
         self.kind = kind
 
 
-def register(name: str) -> Callable[[Factory], Factory]:
-    """Register the decorated factory under ``name`` (a name registered twice is a programming error)."""
+def register(name: str, needs_store: bool = False) -> Callable[[Factory], Factory]:
+    """Register the decorated factory under ``name`` (a name registered twice is a programming error).
+    ``needs_store``: the factory uses ``ExecutorSettings.store``, so the store must be open before it is
+    called; the others are made first, so that their ``prepare_early`` overlaps the store's opening."""
 
     def decorate(factory: Factory) -> Factory:
         if name in _FACTORIES:
             raise ValueError(f"executor {name!r} is registered already")
         _FACTORIES[name] = factory
+        if needs_store:
+            _NEEDS_STORE.add(name)
         return factory
 
     return decorate
+
+
+def needs_store(kind: str) -> bool:
+    """Whether the factory registered under ``kind`` needs ``ExecutorSettings.store`` (``register``)."""
+    get_executor(kind)
+    return kind in _NEEDS_STORE
 
 
 def executor_kinds() -> tuple[str, ...]:
@@ -113,7 +124,7 @@ def _ray(settings: ExecutorSettings) -> Executor:
     )
 
 
-@register("external")
+@register("external", needs_store=True)
 def _external(settings: ExecutorSettings) -> Executor:
     from campaign.executors.external import ExternalExecutor
 

@@ -144,6 +144,30 @@ def kept_ray(ray_tmp: Path) -> Iterator[str]:
                 time.sleep(0.05)
 
 
+def test_prepare_early_begins_only_a_join_of_a_ray_that_runs_already(
+    ray_tmp: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Called before the store opens (the campaign may yet have nothing to run), ``prepare_early`` joins a
+    cluster named by address, but leaves starting a Ray of its own (no kept Ray found, or ``local``) to
+    ``prepare``."""
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    import ray
+
+    initialised = [False]  # whether this process holds a Ray already (the session's shared one is ignored)
+    monkeypatch.setattr(ray, "is_initialized", lambda: initialised[0])
+    begun: list[str | None] = []
+    monkeypatch.setattr(RayExecutor, "prepare", lambda self: begun.append(self.address))
+    for quiet in (RayExecutor(workers=2), RayExecutor(workers=2, address="local")):
+        quiet.prepare_early()
+        assert not quiet.start_begun
+    assert begun == [], "no kept Ray under RAY_TMPDIR: nothing to join early"
+    RayExecutor(workers=2, address="10.0.0.1:6379").prepare_early()
+    assert begun == ["10.0.0.1:6379"]
+    initialised[0] = True
+    RayExecutor(workers=2, address="local").prepare_early()
+    assert begun == ["10.0.0.1:6379", "local"], "this process's own Ray is joined early, whatever the address"
+
+
 @pytest.mark.ray
 def test_a_ray_kept_running_on_this_machine_is_joined_said_and_left_running(helpers, ray_tmp: Path) -> None:
     import ray
@@ -153,7 +177,8 @@ def test_a_ray_kept_running_on_this_machine_is_joined_said_and_left_running(help
     with kept_ray(ray_tmp) as address:
         said: list[str] = []
         executor = RayExecutor(workers=2, report=said.append)
-        executor.prepare()
+        executor.prepare_early()  # a kept Ray is joined before the coordinator opens its store
+        assert executor.start_begun
         try:
             got, _ = helpers.collect(executor, [helpers.sphere(i) for i in range(6)])
         finally:

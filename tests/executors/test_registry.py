@@ -17,6 +17,7 @@ from campaign.executors import (
     executor_kinds,
     get_executor,
     make_executor,
+    needs_store,
 )
 from campaign.executors.base import Executor
 from campaign.executors.inline import InlineExecutor
@@ -59,6 +60,10 @@ def test_an_unknown_kind_is_one_line_listing_the_kinds(kind: str) -> None:
 def test_the_external_executor_needs_the_store() -> None:
     with pytest.raises(UsageError, match="needs the store"):
         make_executor("external", ExecutorSettings())
+    # said by the registry, so that the CLI opens the store first for it, and after the others are made
+    assert [kind for kind in executor_kinds() if needs_store(kind)] == ["external"]
+    with pytest.raises(UsageError, match="unknown executor"):
+        needs_store("nope")
 
 
 def test_ray_settings_come_from_the_file_and_the_command_line_overrides_them() -> None:
