@@ -146,18 +146,20 @@ def test_kill_at_seeded_random_moments(store_url: str, tmp_path: Path, snapshot,
             stderr=subprocess.PIPE,
             text=True,
         )
-        # A random moment after this run has started recording, so the kill lands in the middle of work.
-        before, deadline = ok_trials(store_url), time.monotonic() + 60
-        while ok_trials(store_url) == before and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
-        time.sleep(rng.uniform(0.0, 0.4))
+        # Once this run has stored a seeded number (1-20) of new trials: the kill then lands wherever the
+        # coordinator is in the work that follows (a commit, the strategy, the next generation's rows), and
+        # always mid-campaign (10 x 20 < 288), however fast or slow the machine: synchronised on the store,
+        # not on time. The deadline only keeps a hung run from hanging the test.
+        target, deadline = ok_trials(store_url) + rng.randint(1, 20), time.monotonic() + 120
+        while ok_trials(store_url) < target and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=120)
-        assert proc.returncode in (0, -signal.SIGKILL), proc.stderr.read() if proc.stderr else ""
+        assert proc.returncode == -signal.SIGKILL, proc.stderr.read() if proc.stderr else ""
         check_store(store_url, total)
         progress.append(ok_trials(store_url))
+        assert target <= progress[-1] < total, (target, progress)
     assert progress == sorted(progress), progress
-    assert sum(1 for n in progress if 0 < n < total) >= 8, f"too few kills landed mid-campaign: {progress}"
     result = cli("start", str(path), "--store", store_url, "--executor", "inline")
     assert result.returncode == 0, result.stderr
     check_store(store_url, total)
