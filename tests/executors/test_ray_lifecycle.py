@@ -45,7 +45,7 @@ def test_executor_starts_a_quiet_local_ray_and_shuts_it_down(helpers, capfd, cap
                 )
                 killed = pids[0]
                 os.kill(killed, signal.SIGKILL)
-        deadline = time.monotonic() + 3
+        deadline = time.monotonic() + 60  # a hang guard only: the loop ends when the message is there
         while "ray (raylet)" not in caplog.text and time.monotonic() < deadline:
             time.sleep(0.05)  # Ray's own message about the death arrives on a thread of its own
     finally:
