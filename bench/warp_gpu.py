@@ -21,7 +21,11 @@ section prints as it finishes and a failing section does not stop the next one. 
    ``--cpu-sample`` of the configurations run inline on one core (per-trial time, extrapolated to the sweep
    on 2 cores, labelled as such); ``--cpu-baseline ray`` runs the whole sweep through Ray with
    ``--cpu-workers`` workers instead (about 2.5 minutes on 2 cores).
-5. **Nao**: not measured: the Nao has no batched rollout yet (see the note); the section says so.
+5. **Nao**: one batch of ``--nao-worlds`` worlds (default 4,096; the issue's size) of ``--nao-time-limit``
+   seconds each (a seeded sample of Table-1 sets around the base set, ``bench.nao_warp_agreement``'s), its
+   wall and physics steps per second; its first ``--nao-check`` worlds run again alone (the same outcomes bit
+   for bit: determinism) and on the CPU (``run_trial``: per-trial time, extrapolated to 2 cores, and the
+   fitness differences).
 
 Timings on a shared machine vary: compare ratios taken in the same run.
 """
@@ -96,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--nondeterministic", action="store_true", help="CUDA without DeterminismType.ALL (its cost, only)"
     )
+    parser.add_argument("--nao-worlds", type=int, default=4096, help="Nao worlds in one batch")
+    parser.add_argument("--nao-time-limit", type=float, default=10.0, help="each Nao trial's time_limit_s")
+    parser.add_argument("--nao-check", type=int, default=16, help="Nao worlds re-run alone and on the CPU")
     parser.add_argument("--skip", default="", help="comma-separated sections to skip: determinism,...")
     parser.add_argument("--out", type=Path, help="write the figures to this JSON file too")
     args = parser.parse_args(argv)
@@ -123,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             min(args.cpu_sample, 4),
         )
         points = random.Random(3).sample(points, 8)
+        args.nao_worlds, args.nao_time_limit, args.nao_check = min(args.nao_worlds, 6), 0.5, 3
     skip = set(filter(None, args.skip.split(",")))
     graphs = not args.no_graphs
 
@@ -234,11 +242,12 @@ def main(argv: list[str] | None = None) -> int:
 
         section("sweep", results, sweep)
 
-    results["nao"] = {
-        "measured": False,
-        "why": "the Nao has no batched rollout yet (workers/warp_backend.BATCHED)",
-    }
-    print("\n== nao\n  not measured: the Nao has no batched rollout yet", flush=True)
+    if "nao" not in skip:
+
+        def nao() -> dict[str, Any]:
+            return _nao(args, device)
+
+        section("nao", results, nao)
     results["total_s"] = round(time.perf_counter() - t0, 1)
     print(f"\ntotal {results['total_s']} s")
     if args.out is not None:
@@ -320,6 +329,47 @@ def _sweep(
             }
         )
     return figures
+
+
+def _nao(args: argparse.Namespace, device: str) -> dict[str, Any]:
+    """One batch of Nao worlds: its wall and steps per second; its first worlds alone and on the CPU."""
+    from bench.nao_warp_agreement import sample, score, steps
+    from bench.nao_warp_agreement import specs_of as nao_specs
+    from workers import warp_backend as wb
+    from workers.tasks import run_trial
+
+    options = {"time_limit_s": args.nao_time_limit}
+    points = sample(min(args.nao_worlds, 256), 0.15, 20261215)
+    specs = nao_specs([points[i % len(points)] for i in range(args.nao_worlds)], options)
+    start = time.perf_counter()
+    wb.evaluate(nao_specs(points[:1], {"time_limit_s": 0.05}), device)
+    warm = time.perf_counter() - start
+    start = time.perf_counter()
+    batch = wb.evaluate(specs, device)
+    wall = time.perf_counter() - start
+    check = specs[: args.nao_check]
+    alone = wb.evaluate(check, device)
+    start = time.perf_counter()
+    cpu = [run_trial(s) for s in check]
+    per_trial = (time.perf_counter() - start) / len(check)
+    cpu_batch = per_trial * len(specs) / 2
+    diffs = [abs(score(w) - score(c)) for w, c in zip(batch, cpu, strict=False)]
+    return {
+        "worlds": len(specs),
+        "time_limit_s": args.nao_time_limit,
+        "warm_up_s (kernels compiled or loaded)": round(warm, 2),
+        "batch_wall_s": round(wall, 2),
+        "physics_steps_per_s": round(steps(batch) / wall),
+        "statuses": dict(sorted({o.status: sum(b.status == o.status for b in batch) for o in batch}.items())),
+        "alone_equals_batch (bit for bit)": all(
+            dataclasses.replace(a, wall_seconds=0.0) == dataclasses.replace(b, wall_seconds=0.0)
+            for a, b in zip(alone, batch, strict=False)
+        ),
+        "cpu_per_trial_s (run_trial, one core)": round(per_trial, 4),
+        "cpu_batch_s (extrapolated: 2 cores)": round(cpu_batch, 2),
+        "speedup_vs_2_cpu_cores (extrapolated)": round(cpu_batch / wall, 2),
+        "max_abs_fitness_diff_vs_cpu": max(diffs),
+    }
 
 
 def _smoke_grid(text: str) -> str:

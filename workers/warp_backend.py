@@ -1,9 +1,11 @@
-"""MuJoCo Warp, batched: many open-loop rollouts of one model as one simulation, one world per trial.
+"""MuJoCo Warp, batched: many rollouts of one model as one simulation, one world per trial.
 
 The batched executor (``campaign.executors.warp_executor``) hands a batch of trial specs to a task's batched
 evaluator (``BATCHED``: task name -> ``"module:function"``); the evaluator computes every world's control
 sequence, runs them here through ``open_loop`` and scores each world's trajectory with the task's own fitness
-code. Everything Warp-specific is in this module: the device, the model on the device, the rollout loop.
+code. A task whose controller reads the state (the Nao's) steps its worlds through ``ClosedLoop`` instead,
+one control period at a time. Everything Warp-specific is in this module: the device, the model on the
+device, the rollout loops.
 
 Numerics. MuJoCo Warp computes in single precision and its solver is not C MuJoCo's, so a trajectory here is
 not the CPU's bit for bit (``bench/warp_gpu.py`` and the agreement test measure by how much). On Warp's CPU
@@ -57,7 +59,10 @@ AUTO = "auto"
 
 #: Tasks with a batched evaluator: name -> "module:function" of ``(specs, device, deadline, should_stop) ->
 #: outcomes`` (one per spec, in order).
-BATCHED: dict[str, str] = {"cheetah.run": "workers.cheetah.batched:evaluate_batch"}
+BATCHED: dict[str, str] = {
+    "cheetah.run": "workers.cheetah.batched:evaluate_batch",
+    "nao.beacon_walk": "workers.nao.batched:evaluate_batch",
+}
 
 #: Overflow bits (mujoco_warp.OverflowType) that invalidate a world: contacts or constraint rows dropped.
 #: The solver's iteration limits (ITERATIONS, LS_ITERATIONS) are not among them: C MuJoCo stops there too.
@@ -183,13 +188,20 @@ def put_model(mjm: mujoco.MjModel, device: str) -> Any:
     cached = _PUT.get(key)
     if cached is not None and cached[0] is mjm:
         return cached[1]
+    m = put_model_uncached(mjm, device)
+    _PUT[key] = (mjm, m)
+    return m
+
+
+def put_model_uncached(mjm: mujoco.MjModel, device: str) -> Any:
+    """``put_model`` without its cache: for a model used once (a per-trial model of the Nao's reality-gap
+    world, which the cache would keep alive for the rest of the process)."""
     wp, mjw = modules()
     with wp.ScopedDevice(device):
         m = mjw.put_model(mjm)
         m.opt.warn_overflow = 0  # reported per world through data.overflow instead of printed
         if wp.get_device(device).is_cuda and CUDA_DETERMINISM:
             m.opt.deterministic = int(mjw.DeterminismType.ALL)
-    _PUT[key] = (mjm, m)
     return m
 
 
@@ -332,6 +344,149 @@ def step_times(dt: float, nsteps: int) -> np.ndarray:
     return times
 
 
+# --- the closed loop ------------------------------------------------------------------------------------
+
+
+def world_problem(bits: int, finite: bool, sim_time: float) -> str | None:
+    """Why a world of a ``ClosedLoop`` cannot be trusted, or None: ``bits`` its overflow bits (only dropped
+    contacts or constraint rows count, as for ``Recording.problem``), ``finite`` whether its state is
+    finite, ``sim_time`` the simulated time the state was read at."""
+    dropped = [what for bit, what in _FATAL_OVERFLOW.items() if bits & bit]
+    if dropped:
+        return f"MuJoCo Warp ran out of {', '.join(dropped)}: the simulation dropped constraints"
+    if not finite:
+        return f"non-finite state at t={sim_time:.3f} s"
+    return None
+
+
+#: The overflow bits ``world_problem`` reports, as one mask.
+FATAL_OVERFLOW_MASK = sum(_FATAL_OVERFLOW)
+
+
+class ClosedLoop:
+    """Worlds of one model stepped together by a controller on the host, one world per trial.
+
+    ``open_loop`` knows every control before the rollout; a closed-loop controller (the Nao's servos read
+    the measured joints every motion step) does not. So the host drives the rollout one control period at a
+    time: ``step(ctrl)`` sets every world's ``ctrl``, runs ``substeps`` physics steps on the device and reads
+    back what the controller measures: ``qpos`` and, for one body, the vertical component of its z axis
+    (``xmat[body, 2, 2]``, the uprightness C MuJoCo's ``d.xmat`` gives after ``mj_step``: the kinematics of
+    the last physics step's start, as here). ``set_state`` writes one world's state between periods (a
+    supervisor standing a fallen robot up). A world the controller is done with simply keeps stepping; on
+    Warp's CPU device its physics never touches another world's (the module text), and the controller may
+    park it in any state.
+
+    On CUDA the ``substeps`` steps of a period replay a captured graph after the first period (``graphs``
+    False: launched one by one); the host's values go up and come back once per period, which is where a
+    closed loop's transfers are.
+
+    ``nconmax`` and ``njmax`` (per world) size the contact and constraint buffers (MuJoCo Warp's defaults
+    when None). A model used once (a per-trial model) is put with ``cached_model=False`` so that the
+    model cache does not keep it alive.
+    """
+
+    def __init__(
+        self,
+        mjm: mujoco.MjModel,
+        nworld: int,
+        *,
+        device: str,
+        substeps: int = 1,
+        body: int = 0,
+        nconmax: int | None = None,
+        njmax: int | None = None,
+        cached_model: bool = True,
+        graphs: bool = True,
+    ) -> None:
+        wp, mjw = modules()
+        self._wp, self._mjw = wp, mjw
+        self.mjm = mjm
+        self.nworld = nworld
+        self.device = device
+        self.substeps = max(1, int(substeps))
+        self.body = body
+        self.cuda = bool(wp.get_device(device).is_cuda)
+        with wp.ScopedDevice(device):
+            self.model = put_model(mjm, device) if cached_model else put_model_uncached(mjm, device)
+            self.data = mjw.make_data(mjm, nworld=nworld, nconmax=nconmax, njmax=njmax)
+        #: Captures left to try (a failed one is tried once more, as in ``open_loop``).
+        self._captures_left = 2 if graphs and self.cuda else 0
+        self._graph: Any = None
+        self._stepped = False
+        #: Every world's qpos after the last period (float64 of the device's float32), and its body's
+        #: uprightness (1 before the first period: the model's initial frame is not read).
+        self.qpos = np.array(self.data.qpos.numpy(), dtype=np.float64)
+        self.upright = np.ones(nworld)
+        #: Control periods run.
+        self.periods = 0
+
+    def set_state(
+        self,
+        world: int,
+        *,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        ctrl: np.ndarray,
+        qacc_warmstart: np.ndarray | None = None,
+    ) -> None:
+        """Write world ``world``'s position, velocity, controls and solver warm start (zero if None), as
+        single precision; ``self.qpos`` shows the position as the device holds it."""
+        wp = self._wp
+        warmstart = np.zeros(self.mjm.nv) if qacc_warmstart is None else qacc_warmstart
+        with wp.ScopedDevice(self.device):
+            for array, values in (
+                (self.data.qpos, qpos),
+                (self.data.qvel, qvel),
+                (self.data.ctrl, ctrl),
+                (self.data.qacc_warmstart, warmstart),
+            ):
+                array[world].assign(np.asarray(values, dtype=np.float32))
+        self.qpos[world] = np.asarray(qpos, dtype=np.float32)
+
+    def step(self, ctrl: np.ndarray) -> None:
+        """One control period: ``ctrl`` (nworld x nu) into every world, ``substeps`` physics steps, then
+        ``qpos`` and ``upright`` read back."""
+        wp = self._wp
+        with wp.ScopedDevice(self.device):
+            self.data.ctrl.assign(np.asarray(ctrl, dtype=np.float32))
+            self._physics()
+            self.qpos = np.array(self.data.qpos.numpy(), dtype=np.float64)
+            self.upright = np.array(self.data.xmat.numpy()[:, self.body, 2, 2], dtype=np.float64)
+        self.periods += 1
+
+    def _launch(self) -> None:
+        for _ in range(self.substeps):
+            self._mjw.step(self.model, self.data)
+
+    def _physics(self) -> None:
+        wp = self._wp
+        # the first period runs uncaptured, so that every kernel module is loaded before a capture
+        if self._graph is None and self._captures_left and self._stepped:
+            try:
+                with wp.ScopedCapture() as capture:
+                    self._launch()
+                self._graph = capture.graph
+            except Exception as exc:  # noqa: BLE001 - the same steps, launched one by one
+                # a capture records the launches without running them: nothing has stepped yet
+                log.warning("CUDA graph capture failed (%s); launching the steps one by one", exc)
+                self._captures_left -= 1
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._launch()
+        self._stepped = True
+
+    def overflow(self) -> np.ndarray:
+        """Every world's overflow bits so far (``mujoco_warp.OverflowType``)."""
+        with self._wp.ScopedDevice(self.device):
+            return np.array(self.data.overflow.numpy(), dtype=np.int64)
+
+    def qvel(self) -> np.ndarray:
+        """Every world's qvel now (float64 of the device's float32)."""
+        with self._wp.ScopedDevice(self.device):
+            return np.array(self.data.qvel.numpy(), dtype=np.float64)
+
+
 # --- outcomes -------------------------------------------------------------------------------------------
 
 
@@ -357,6 +512,27 @@ def failed(spec: TrialSpec, status: str, error: str, device: str | None, wall_s:
         backend=BACKEND if device is not None else None,
         device=device,
     )
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman's rank correlation of two samples (ties share their average rank), for the agreement of a
+    batched backend's fitness with the CPU's; NaN for fewer than two values or a sample without spread."""
+
+    def ranks(x: np.ndarray) -> np.ndarray:
+        order = np.argsort(x, kind="stable")
+        r = np.empty(len(x))
+        r[order] = np.arange(len(x), dtype=float)
+        for value in np.unique(x):
+            tied = x == value
+            r[tied] = r[tied].mean()
+        return r
+
+    if len(a) < 2:
+        return float("nan")
+    ra, rb = ranks(a), ranks(b)
+    if ra.std() == 0 or rb.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def evaluate(specs: Sequence[TrialSpec], device: str, **kwargs: Any) -> list[TrialOutcome]:

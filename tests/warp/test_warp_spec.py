@@ -43,7 +43,7 @@ def test_the_warp_executor_takes_a_batched_task_and_a_device() -> None:
         (
             ("cheetah.run", "bench.sphere"),
             "w.toml: execution.executor: task bench.sphere has no batched rollout on mujoco_warp "
-            "(batched tasks: cheetah.run); use ray or inline",
+            "(batched tasks: cheetah.run, nao.beacon_walk); use ray or inline",
         ),
         (
             ('executor = "warp"', 'executor = "warp"\ndevice = "gpu"'),

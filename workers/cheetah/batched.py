@@ -211,7 +211,7 @@ def agreement(
         n=len(a),
         max_abs_diff=float(diff.max()) if len(a) else 0.0,
         mean_abs_diff=float(diff.mean()) if len(a) else 0.0,
-        rank_correlation=_spearman(a, b),
+        rank_correlation=wb.spearman(a, b),
         shares=tuple((t, float(np.mean(a >= t)), float(np.mean(b >= t))) for t in thresholds),
         status_mismatches=sum(
             (x.status == "ok") != (y.status == "ok") for x, y in zip(cpu, batched, strict=True)
@@ -225,22 +225,3 @@ def _score(outcome: TrialOutcome) -> float:
         if outcome.status == "ok" and outcome.fitness is not None
         else RUN.failure_score
     )
-
-
-def _ranks(x: np.ndarray) -> np.ndarray:
-    order = np.argsort(x, kind="stable")
-    ranks = np.empty(len(x))
-    ranks[order] = np.arange(len(x), dtype=float)
-    for value in np.unique(x):  # ties share their average rank
-        tied = x == value
-        ranks[tied] = ranks[tied].mean()
-    return ranks
-
-
-def _spearman(a: np.ndarray, b: np.ndarray) -> float:
-    if len(a) < 2:
-        return float("nan")
-    ra, rb = _ranks(a), _ranks(b)
-    if ra.std() == 0 or rb.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(ra, rb)[0, 1])

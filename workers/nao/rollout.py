@@ -284,24 +284,52 @@ class BeaconTrial:
             if deadline is not None and time.monotonic() > deadline:
                 raise TrialTimeoutError(f"nao.beacon_walk ran past its deadline at t={d.time:.1f} s")
         check_health(d, before)
-        elapsed = arrival_time if success else min(elapsed, time_limit)
-        progress = 1.0 if success else path_progress(distance)
-        speed = task_speed(progress, elapsed)
-        forward_speed = straight_progress / straight_time if straight_time > 0 else 0.0
-        return Evaluation(
-            fitness=eq20(progress, speed, success),
+        return evaluation(
             success=success,
-            metrics={
-                "progress": progress,
-                "elapsed_s": elapsed,
-                "task_speed": speed,
-                "forward_speed": forward_speed,
-                "falls": float(self.falls),
-                "success": 1.0 if success else 0.0,
-                "final_distance": distance,
-            },
+            arrival_time=arrival_time,
+            elapsed=elapsed,
+            time_limit=time_limit,
+            distance=distance,
+            straight_progress=straight_progress,
+            straight_time=straight_time,
+            falls=self.falls,
             sim_seconds=float(d.time),
         )
+
+
+def evaluation(
+    *,
+    success: bool,
+    arrival_time: float,
+    elapsed: float,
+    time_limit: float,
+    distance: float,
+    straight_progress: float,
+    straight_time: float,
+    falls: int,
+    sim_seconds: float,
+) -> Evaluation:
+    """A finished trial's score by Eq. 20 and its metrics, from what its rollout counted: the trial clock is
+    the arrival time of a success, else the time walked (get-ups included) up to the limit. Shared by the CPU
+    rollout and the batched one (``workers/nao/batched.py``), so both score a trial by the same code."""
+    elapsed = arrival_time if success else min(elapsed, time_limit)
+    progress = 1.0 if success else path_progress(distance)
+    speed = task_speed(progress, elapsed)
+    forward_speed = straight_progress / straight_time if straight_time > 0 else 0.0
+    return Evaluation(
+        fitness=eq20(progress, speed, success),
+        success=success,
+        metrics={
+            "progress": progress,
+            "elapsed_s": elapsed,
+            "task_speed": speed,
+            "forward_speed": forward_speed,
+            "falls": float(falls),
+            "success": 1.0 if success else 0.0,
+            "final_distance": distance,
+        },
+        sim_seconds=sim_seconds,
+    )
 
 
 #: The free joint's position and quaternion (qpos[0:7]) as plain floats.
