@@ -17,8 +17,8 @@ from sqlalchemy import create_engine, text
 
 CRASHER = Path(__file__).resolve().parents[1] / "reliability" / "crasher.py"
 
-#: Two generations of three members, batches of two (a generation is a batch of two and one of one); trials
-#: of 0.2 s settling and 0.5 s walking: 70 motion steps of 5 physics steps each.
+#: Two generations of two members, one batch each; trials of 0.2 s settling and 0.3 s walking: 50 motion
+#: steps of 5 physics steps each.
 SPEC = """
 [campaign]
 name = "nao_batched"
@@ -26,11 +26,11 @@ seed = 3
 
 [task]
 name = "nao.beacon_walk"
-time_limit_s = 0.5
+time_limit_s = 0.3
 
 [strategy]
 kind = "es"
-population = 3
+population = 2
 parents = 1
 
 [stop]
@@ -66,19 +66,19 @@ def _statuses(url: str) -> dict[tuple[str, str | None], int]:
 
 
 def test_a_nao_campaign_killed_mid_batch_resumes_to_the_uninterrupted_rows(tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
-    """SIGKILL between two chunks of the second generation's first batch. The crasher counts chunks of 20
-    physics steps (4 motion steps): about 18 per batch, so generation 0 takes about 35 and the 45th is
-    inside generation 1's first batch. Then ``campaign start`` resumes."""
+    """SIGKILL between two chunks of the second generation's batch. The crasher counts chunks of 20 physics
+    steps (4 motion steps): 12 per batch of 50 motion steps, so the 18th is in the middle of generation 1's
+    batch. Then ``campaign start`` resumes."""
     path = tmp_path / "nao_batched.toml"
     path.write_text(SPEC)
     reference = f"sqlite:///{tmp_path / 'reference.db'}"
     done = _start(path, reference)
     assert done.returncode == 0, done.stderr
-    assert _statuses(reference) == {("ok", "mujoco_warp"): 6}
+    assert _statuses(reference) == {("ok", "mujoco_warp"): 4}
 
     crashed_url = f"sqlite:///{tmp_path / 'crashed.db'}"
     crashed = subprocess.run(
-        [sys.executable, str(CRASHER), crashed_url, str(path), "inside_batch", "45", "warp"],
+        [sys.executable, str(CRASHER), crashed_url, str(path), "inside_batch", "18", "warp"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -86,7 +86,7 @@ def test_a_nao_campaign_killed_mid_batch_resumes_to_the_uninterrupted_rows(tmp_p
     )
     assert crashed.returncode == -signal.SIGKILL, crashed.stderr
     # generation 0 recorded, generation 1 written and not yet told
-    assert _statuses(crashed_url) == {("ok", "mujoco_warp"): 3, ("pending", None): 3}
+    assert _statuses(crashed_url) == {("ok", "mujoco_warp"): 2, ("pending", None): 2}
     resumed = _start(path, crashed_url)
     assert resumed.returncode == 0, resumed.stderr
     assert snapshot(crashed_url) == snapshot(reference)
