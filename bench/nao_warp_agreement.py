@@ -12,7 +12,8 @@ after another) and as one batch on Warp (``workers.warp_backend.evaluate``: ``wo
 each trial with its own seed (start heading, perception noise). Printed: every set's fitness on each side,
 their difference, falls and success; the largest and median absolute difference, Spearman's rank
 correlation, how many sets agree on success and on the number of falls; each side's wall time and physics
-steps per second (the steps each trial took, from its ``sim_seconds``, over the side's wall time).
+steps per second (the steps each trial took, from its ``sim_seconds``, over the side's wall time), and the
+share of the Warp side's wall spent by the host's controller outside ``ClosedLoop.step`` (``device_time``).
 
 Warp's kernels for the Nao model are compiled (or loaded from Warp's kernel cache) by a one-world warm-up
 batch first, timed apart, so that the batch's wall is the rollout's. Timings on a shared machine vary:
@@ -22,11 +23,13 @@ compare the two sides of one run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import random
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +73,30 @@ def steps(outcomes: list[TrialOutcome]) -> int:
     return sum(round(o.sim_seconds / TIMESTEP) for o in outcomes)
 
 
+@contextlib.contextmanager
+def device_time() -> Iterator[list[float]]:
+    """The seconds spent in ``warp_backend.ClosedLoop.step`` meanwhile (the controls to the device, the
+    physics, the state back), in ``[0]``: the rest of a batched Nao run's wall is the host's controller
+    (walk engine, setpoints, checks, each world's cognition and get-ups), which a GPU does not speed up."""
+    from workers import warp_backend as wb
+
+    spent = [0.0]
+    original = wb.ClosedLoop.step
+
+    def step(self: Any, ctrl: Any) -> None:
+        begin = time.perf_counter()
+        try:
+            original(self, ctrl)
+        finally:
+            spent[0] += time.perf_counter() - begin
+
+    wb.ClosedLoop.step = step  # type: ignore[method-assign]
+    try:
+        yield spent
+    finally:
+        wb.ClosedLoop.step = original  # type: ignore[method-assign]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--device", default="cpu", help="Warp's device: cpu, cuda, cuda:N, auto")
@@ -103,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     cpu_wall = time.perf_counter() - start
     print(f"CPU path: {cpu_wall:.1f} s", flush=True)
     start = time.perf_counter()
-    warp = wb.evaluate(specs, device)
+    with device_time() as on_device:
+        warp = wb.evaluate(specs, device)
     warp_wall = time.perf_counter() - start
     print(f"Warp ({device}), one batch of {len(specs)}: {warp_wall:.1f} s", flush=True)
 
@@ -139,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         "warp_warmup_s": warm_wall,
         "cpu_steps_per_s": steps(cpu) / cpu_wall,
         "warp_steps_per_s": steps(warp) / warp_wall,
+        "warp_host_share": (warp_wall - on_device[0]) / warp_wall,
         "rows": rows,
     }
     print(
@@ -147,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         f"success agrees {figures['success_agree']}/{len(specs)}, falls agree {figures['falls_agree']}/"
         f"{len(specs)}, status agrees {figures['status_agree']}/{len(specs)}\n"
         f"CPU path {cpu_wall:.1f} s ({figures['cpu_steps_per_s']:.0f} physics steps/s), Warp {device} "
-        f"{warp_wall:.1f} s ({figures['warp_steps_per_s']:.0f} physics steps/s)"
+        f"{warp_wall:.1f} s ({figures['warp_steps_per_s']:.0f} physics steps/s; the host's controller "
+        f"{figures['warp_host_share']:.1%} of it, the rest in ClosedLoop.step)"
     )
     if args.out:
         args.out.write_text(json.dumps(figures, indent=2))

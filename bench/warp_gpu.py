@@ -333,7 +333,7 @@ def _sweep(
 
 def _nao(args: argparse.Namespace, device: str) -> dict[str, Any]:
     """One batch of Nao worlds: its wall and steps per second; its first worlds alone and on the CPU."""
-    from bench.nao_warp_agreement import sample, score, steps
+    from bench.nao_warp_agreement import device_time, sample, score, steps
     from bench.nao_warp_agreement import specs_of as nao_specs
     from workers import warp_backend as wb
     from workers.tasks import run_trial
@@ -345,7 +345,8 @@ def _nao(args: argparse.Namespace, device: str) -> dict[str, Any]:
     wb.evaluate(nao_specs(points[:1], {"time_limit_s": 0.05}), device)
     warm = time.perf_counter() - start
     start = time.perf_counter()
-    batch = wb.evaluate(specs, device)
+    with device_time() as on_device:
+        batch = wb.evaluate(specs, device)
     wall = time.perf_counter() - start
     check = specs[: args.nao_check]
     alone = wb.evaluate(check, device)
@@ -360,6 +361,7 @@ def _nao(args: argparse.Namespace, device: str) -> dict[str, Any]:
         "warm_up_s (kernels compiled or loaded)": round(warm, 2),
         "batch_wall_s": round(wall, 2),
         "physics_steps_per_s": round(steps(batch) / wall),
+        "host_controller_share (outside ClosedLoop.step)": round((wall - on_device[0]) / wall, 3),
         "statuses": dict(sorted({o.status: sum(b.status == o.status for b in batch) for o in batch}.items())),
         "alone_equals_batch (bit for bit)": all(
             dataclasses.replace(a, wall_seconds=0.0) == dataclasses.replace(b, wall_seconds=0.0)
