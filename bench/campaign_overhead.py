@@ -165,7 +165,7 @@ def _replay_nao(spec: Any) -> tuple[float, float, bool, int]:
 
     from workers.nao.task import BEACON_WALK
 
-    trial = BEACON_WALK._trial(dict(spec.params), spec.seed, spec.options, spec.world)
+    trial = BEACON_WALK.trial(dict(spec.params), spec.seed, spec.options, spec.world)
     model, data = trial.model, trial.data
     kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
     size = mujoco.mj_stateSize(model, kind)

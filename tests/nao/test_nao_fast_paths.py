@@ -145,7 +145,7 @@ def trial() -> rollout.BeaconTrial:
 def test_the_trials_state_read_is_numpys(trial: rollout.BeaconTrial) -> None:
     d = trial.data
     d.qpos[:] = np.random.default_rng(1).normal(size=d.qpos.size)
-    adr = [0, 1, 2, *(int(a) for a in trial._qadr)]
+    adr = [0, 1, 2, *(int(a) for a in trial.joint_qpos)]
     assert trial._read_state(d.qpos) == tuple(d.qpos[adr].tolist())
     assert rollout._read_pose(d.qpos) == tuple(d.qpos[:7].tolist())
     with pytest.raises(RuntimeError, match="not increasing"):

@@ -106,7 +106,7 @@ def evaluate_batch(
     scratch: dict[int, mujoco.MjData] = {}
     for i, spec in enumerate(specs):
         try:
-            trial = BEACON_WALK._trial(spec.params, spec.seed, spec.options, spec.world)  # noqa: SLF001
+            trial = BEACON_WALK.trial(spec.params, spec.seed, spec.options, spec.world)
         except Exception as exc:  # noqa: BLE001 - a trial must report, never crash the batch
             outcomes[i] = wb.failed(spec, "failed", wb.error_text(exc), None)
             continue
@@ -175,9 +175,9 @@ class BatchedWalkEngine:
 
     def __init__(self, engines: Sequence[WalkEngine]) -> None:
         n = len(engines)
-        constants = np.array([e._constants for e in engines], dtype=np.float64).reshape(n, 10)  # noqa: SLF001
-        gains = np.array([e._gains for e in engines], dtype=np.float64).reshape(n, 6)  # noqa: SLF001
-        ranges = np.array([e._ranges for e in engines], dtype=np.float64).reshape(n, 22)  # noqa: SLF001
+        constants = np.array([e.constants for e in engines], dtype=np.float64).reshape(n, 10)
+        gains = np.array([e.gains for e in engines], dtype=np.float64).reshape(n, 6)
+        ranges = np.array([e.ranges for e in engines], dtype=np.float64).reshape(n, 22)
         (
             self._dphi,
             self._k_short,
@@ -314,8 +314,8 @@ class _Group:
         self.scratch = scratch
         n = len(trials)
         self.n = n
-        self.joints = np.asarray(first._qadr, dtype=np.intp)  # noqa: SLF001 - the actuated joints' qpos
-        self.bands = np.array([t._band for t in trials], dtype=np.float64).reshape(n, -1)  # noqa: SLF001
+        self.joints = np.asarray(first.joint_qpos, dtype=np.intp)  # the actuated joints' qpos
+        self.bands = np.array([t.bands for t in trials], dtype=np.float64).reshape(n, -1)
         self.halt = np.array([t.halt for t in trials], dtype=np.float64).reshape(n, -1)
         self.engine = BatchedWalkEngine([t.engine for t in trials])
         self.time_limit = np.array([float(t.options["time_limit_s"]) for t in trials])
@@ -382,7 +382,7 @@ class _Group:
             self.n,
             device=self.device,
             substeps=self.substeps,
-            body=self.trials[0]._torso,  # noqa: SLF001
+            body=self.trials[0].torso,
             nconmax=NCONMAX,
             njmax=NJMAX,
             cached_model=cached,

@@ -81,23 +81,28 @@ class BeaconTrial:
         names = [model.actuator(i).name for i in range(model.nu)]
         if tuple(names) != ACTUATOR_NAMES:
             raise RuntimeError(f"actuator order {names} differs from the walk's {ACTUATOR_NAMES}")
-        self._qadr = [model.jnt_qposadr[model.actuator_trnid[i, 0]] for i in range(model.nu)]
+        #: The qpos address of each actuated joint, in actuator order.
+        self.joint_qpos = [model.jnt_qposadr[model.actuator_trnid[i, 0]] for i in range(model.nu)]
         #: The trial's read of qpos (base position, then the actuated joints in actuator order) and write of
         #: ctrl.
-        self._read_state = struct.Struct(_gather_format([0, 1, 2, *(int(a) for a in self._qadr)])).unpack_from
+        self._read_state = struct.Struct(
+            _gather_format([0, 1, 2, *(int(a) for a in self.joint_qpos)])
+        ).unpack_from
         self._write_ctrl = struct.Struct(f"={model.nu}d").pack_into
         #: The leg servos (workers/servo.py): each motion tick's targets become setpoints from the measured q.
         self.bank = ServoBank.from_model(model)
         if self.bank.overshooting(model):
             raise RuntimeError(f"servo loops stiffer than M / dt: {self.bank.overshooting(model)}")
-        self._band = np.asarray(self.bank.bands)
+        #: Each servo's band maxVelocity / P, beyond which the law moves the setpoint (workers/servo.py).
+        self.bands = np.asarray(self.bank.bands)
         distance_sigma = math.hypot(float(options["distance_noise"]), perturbation.distance_noise)
         #: The success rule's distance for the behaviour's own stop (module docstring).
         self.stop_success_distance = self.settings.stop_distance / (1.0 - STOP_SIGMAS * distance_sigma)
         self._r_hyp = model.jnt_qposadr[model.joint("RHipYawPitch").id]
         self._sole = model.site("l_sole").id
         self._r_sole = model.site("r_sole").id
-        self._torso = model.body("torso").id
+        #: The torso's body id (the fall check reads its z axis).
+        self.torso = model.body("torso").id
         self.falls = 0
 
     def place(self, x: float, y: float, yaw: float) -> None:
@@ -107,7 +112,7 @@ class BeaconTrial:
         d.qacc_warmstart[:] = 0.0
         d.qpos[0:3] = (x, y, 0.5)
         d.qpos[3:7] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
-        for adr, value in zip(self._qadr, self.halt, strict=True):
+        for adr, value in zip(self.joint_qpos, self.halt, strict=True):
             d.qpos[adr] = value
         d.qpos[self._r_hyp] = self.halt[0]
         d.ctrl[:] = self.halt
@@ -185,7 +190,7 @@ class BeaconTrial:
         read_pose = _read_pose
         write_ctrl = self._write_ctrl
         setpoints = _setpoints
-        uprightness = 9 * self._torso + 8  # the torso's z axis, its vertical component (xmat[torso, 8])
+        uprightness = 9 * self.torso + 8  # the torso's z axis, its vertical component (xmat[torso, 8])
         engine_steps = self.engine.steps
         ramp_steps = self.ramp.steps
         mj_step = mujoco.mj_step
@@ -197,7 +202,7 @@ class BeaconTrial:
         delay = self.perturbation.latency_steps
         pending: deque[list[float]] = deque([list(self.halt)] * delay)
         yaw_noise = self.perturbation.getup_yaw_noise
-        band = tuple(self._band.tolist())
+        band = tuple(self.bands.tolist())
         behaviour = self.behaviour
         see = self.perception.see
         stop_success = self.stop_success_distance

@@ -167,7 +167,7 @@ class BeaconWalkTask(Task):
         """
         return self._factory.model(self.perturbation(world, seed))
 
-    def _trial(
+    def trial(
         self, params: dict[str, float], seed: int, options: dict[str, Any], world: dict[str, Any]
     ) -> BeaconTrial:
         options = self.resolve_options(options)
@@ -186,7 +186,7 @@ class BeaconWalkTask(Task):
         world: dict[str, Any],
         deadline: float | None,
     ) -> Evaluation:
-        return self._trial(params, seed, options, world).run(deadline)
+        return self.trial(params, seed, options, world).run(deadline)
 
     def observe(
         self,
@@ -200,7 +200,7 @@ class BeaconWalkTask(Task):
         fps: float = 25.0,
     ) -> Evaluation:
         """``evaluate``, showing ``observer`` the physics at ``fps`` frames per simulated second."""
-        return self._trial(params, seed, options, world).run(deadline, FrameClock(observer, fps))
+        return self.trial(params, seed, options, world).run(deadline, FrameClock(observer, fps))
 
 
 def document_world(full: dict[str, Any]) -> dict[str, Any]:

@@ -342,7 +342,9 @@ class WalkEngine:
         self.motion_dt = motion_dt
         self.phase = self.START_PHASE
         p = params
-        self._constants = (
+        #: The parameter-only factors of the equations, computed once (public: ``workers/nao/batched.py``'s
+        #: engine reads every world's from its own scalar engine, so both compute the same numbers).
+        self.constants = (
             TWO_PI * p.frequency * motion_dt,  # the clock's advance per motion period
             TWO_PI / (math.pi - 2.0 * p.short_phase),  # Eq. 3
             TWO_PI / p.load_phase,  # Eq. 12
@@ -355,7 +357,7 @@ class WalkEngine:
             2.0 * p.swing_phase,  # Eq. 5
         )
         #: Eq. 2's, 4's and 13's parameters.
-        self._gains = (
+        self.gains = (
             p.shift_constant,
             p.shift_forward_gain,
             p.shift_strafe_gain,
@@ -364,7 +366,7 @@ class WalkEngine:
             p.load_constant,
         )
         #: The joint ranges in one flat tuple (low, high of each actuator).
-        self._ranges = tuple(bound for pair in JOINT_RANGES for bound in pair)
+        self.ranges = tuple(bound for pair in JOINT_RANGES for bound in pair)
         #: The command the amplitudes below were computed for (none yet: no command equals the empty tuple).
         self._command: tuple[float, ...] = ()
         #: Eqs. 2, 4, 13: a_shift, the shortening's and the loading's amplitude at ``_command``.
@@ -379,9 +381,9 @@ class WalkEngine:
 
     def steps(self, commands: Iterable[tuple[float, float, float]]) -> list[list[float]]:
         """``step`` for each command (v_fwd, v_strafe, v_turn) in turn: one list of clipped targets each."""
-        dphi, k_short, k_load, c_swing, swing_offset, b, n_max, n_scale, k_yaw, yaw_offset = self._constants
+        dphi, k_short, k_load, c_swing, swing_offset, b, n_max, n_scale, k_yaw, yaw_offset = self.constants
         (lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3, lo4, hi4, lo5, hi5,
-         lo6, hi6, lo7, hi7, lo8, hi8, lo9, hi9, lo10, hi10) = self._ranges  # fmt: skip
+         lo6, hi6, lo7, hi7, lo8, hi8, lo9, hi9, lo10, hi10) = self.ranges  # fmt: skip
         # the module's functions and constants as locals: the loop's most frequent reads
         sin, cos, acos = _sin, _cos, _acos
         pi, two_pi, half_pi, neg_pi, neg_half_pi = PI, TWO_PI, HALF_PI, -PI, -HALF_PI
@@ -393,7 +395,7 @@ class WalkEngine:
             v_fwd, v_strafe, v_turn = command
             phase = (phase + dphi + pi) % two_pi - pi
             if command != last:  # 0.0 == -0.0 here, and the amplitudes read only |v|
-                c_shift, c_fwd, c_strafe, c_turn, c_short, c_load = self._gains
+                c_shift, c_fwd, c_strafe, c_turn, c_short, c_load = self.gains
                 a_shift = (
                     c_shift + c_fwd * abs(v_fwd) + c_strafe * abs(v_strafe) + c_turn * abs(v_turn)
                 )  # Eq. 2
