@@ -164,8 +164,8 @@ def _clip(value: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
 class BatchedWalkEngine:
     """``WalkEngine.steps`` for many engines at once, one row per engine, with the same targets bit for bit.
 
-    Each row takes its constants from its own scalar ``WalkEngine`` (``_constants``, ``_gains``,
-    ``_ranges``: computed once, by that code), so the parameter-only factors are the scalar engine's floats;
+    Each row takes its constants from its own scalar ``WalkEngine`` (``constants``, ``gains``,
+    ``ranges``: computed once, by that code), so the parameter-only factors are the scalar engine's floats;
     every operation after that is the scalar ``steps``'s, in its order, elementwise: IEEE additions,
     multiplications, ``%`` (numpy's ``remainder`` is Python's floor modulo: ``fmod`` and one correction) and
     ``sqrt`` round exactly, and the transcendental functions go through ``math`` (``_each``). The scalar
