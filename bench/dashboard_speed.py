@@ -44,23 +44,16 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-NAME = "big"
-POPULATION = 1000
-REPEATS = 5
-PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
+from bench.read_scale import NAME, _build, _expected, _trial_count, pg_admin  # the same cached campaign
+
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 TARGET_PAGE_S, TARGET_TABLE_S = 2.0, 0.5
-
-
-def _expected(trials: int) -> int:
-    return max(1, trials // (POPULATION * REPEATS)) * POPULATION * REPEATS
 
 
 def _prepare(url: str, trials: int, rebuild: bool, fresh: Callable[[], None]) -> None:
     """The cached store at ``url`` holding the campaign at head: built (after ``fresh()`` empties it) when
     missing or ``rebuild``, upgraded when behind."""
-    from bench.read_scale import _build, _trial_count
-    from campaign.errors import SchemaBehindError
+    from campaign.errors import CampaignError, SchemaBehindError
     from campaign.store import migrate
     from campaign.store.engine import open_store
 
@@ -71,6 +64,8 @@ def _prepare(url: str, trials: int, rebuild: bool, fresh: Callable[[], None]) ->
             before, after = migrate.upgrade(url)
             print(f"  upgraded the cached store {before} -> {after}", flush=True)
             _settle(url)
+        except CampaignError:
+            return None  # an empty or unusable store: built below
         return _trial_count(url)
 
     if rebuild or count() != _expected(trials):
@@ -104,8 +99,6 @@ def sqlite_store(cache: Path, trials: int, rebuild: bool) -> str:
     url = f"sqlite:///{path}"
     if not path.exists():
         fresh()
-        from bench.read_scale import _build
-
         print(f"  building {trials:,} trials in {path}", flush=True)
         _build(url, trials)
     else:
@@ -114,12 +107,8 @@ def sqlite_store(cache: Path, trials: int, rebuild: bool) -> str:
 
 
 def pg_store(trials: int, rebuild: bool) -> str | None:
-    try:
-        import psycopg
-
-        admin = psycopg.connect(PG_ADMIN, autocommit=True, connect_timeout=3)
-    except Exception as exc:  # noqa: BLE001 - any failure means "no server here"
-        print(f"postgresql: skipped, no server at {PG_ADMIN} ({type(exc).__name__})")
+    admin = pg_admin()
+    if admin is None:
         return None
     name = f"dashboard_speed_{trials}"
     url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"

@@ -93,13 +93,21 @@ def sqlite_store(cache: Path, trials: int, rebuild: bool) -> str:
     return url
 
 
-def pg_store(trials: int, rebuild: bool) -> str | None:
+def pg_admin() -> Any:
+    """An autocommit connection to the PostgreSQL server's ``test`` database, or None (said) when no server
+    answers there: the benches' PostgreSQL figures are then skipped."""
     try:
         import psycopg
 
-        admin = psycopg.connect(PG_ADMIN, autocommit=True, connect_timeout=3)
+        return psycopg.connect(PG_ADMIN, autocommit=True, connect_timeout=3)
     except Exception as exc:  # noqa: BLE001 - any failure means "no server here"
         print(f"postgresql: skipped, no server at {PG_ADMIN} ({type(exc).__name__})")
+        return None
+
+
+def pg_store(trials: int, rebuild: bool) -> str | None:
+    admin = pg_admin()
+    if admin is None:
         return None
     name = f"read_scale_{trials}"
     url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
