@@ -17,6 +17,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -45,13 +46,15 @@ def sqlite_url(tmp_path) -> str:
     return f"sqlite:///{tmp_path / 'campaigns.db'}"
 
 
-@pytest.fixture
-def pg_url() -> Iterator[str]:
+@contextmanager
+def _pg_database(prefix: str) -> Iterator[str]:
+    """A fresh PostgreSQL database named ``prefix`` and a random suffix, dropped afterwards; the test that
+    asks for one is skipped (and says so) when no server answers."""
     if not pg_available():
         pytest.skip(f"PostgreSQL tests skipped: no server answers at {PG_ADMIN_URL}")
     import psycopg
 
-    name = f"campaign_test_{uuid.uuid4().hex[:12]}"
+    name = f"{prefix}_{uuid.uuid4().hex[:12]}"
     with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
         conn.execute(f'CREATE DATABASE "{name}"')
     base = PG_ADMIN_URL.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://", 1)
@@ -60,6 +63,19 @@ def pg_url() -> Iterator[str]:
     finally:
         with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
             conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(scope="session")
+def pg_database() -> Callable[[str], AbstractContextManager[str]]:
+    """``with pg_database(prefix) as url``: a fresh PostgreSQL database for a fixture wider than one test
+    (``pg_url`` is the per-test one)."""
+    return _pg_database
+
+
+@pytest.fixture
+def pg_url() -> Iterator[str]:
+    with _pg_database("campaign_test") as url:
+        yield url
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])

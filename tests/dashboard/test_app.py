@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -23,25 +21,6 @@ from .conftest import Served, fill, serving
 
 #: What the sphere's fitness is called, as its task declares it.
 SPHERE = analysis.task_fitness("bench.sphere")
-PG_ADMIN_URL = os.environ.get("CAMPAIGN_TEST_PG", "postgresql://postgres@127.0.0.1:5432/test")
-
-
-def _pg_database() -> Iterator[str]:
-    try:
-        import psycopg
-
-        admin = psycopg.connect(PG_ADMIN_URL, autocommit=True, connect_timeout=3)
-    except Exception:  # noqa: BLE001 - any failure means "no server to test against"
-        pytest.skip(f"PostgreSQL tests skipped: no server answers at {PG_ADMIN_URL}")
-    name = f"dashboard_test_{uuid.uuid4().hex[:12]}"
-    with admin:
-        admin.execute(f'CREATE DATABASE "{name}"')
-    base = PG_ADMIN_URL.rsplit("/", 1)[0].replace("postgresql://", "postgresql+psycopg://", 1)
-    try:
-        yield f"{base}/{name}"
-    finally:
-        with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 @pytest.fixture(scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
@@ -52,11 +31,9 @@ def store(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
         fill(url)
         yield url
         return
-    databases = _pg_database()
-    url = next(databases)
-    fill(url)
-    yield url
-    databases.close()
+    with request.getfixturevalue("pg_database")("dashboard_test") as url:
+        fill(url)
+        yield url
 
 
 @pytest.fixture(scope="module")
