@@ -11,7 +11,9 @@ Ray of the machine is met:
 * ``kept``: joining a Ray that ``ray start --head`` left running (its start not counted);
 * ``kept-lean``: the same, the kept Ray started with ``--no-monitor --include-log-monitor=false``;
 * ``kept-events``: ``kept`` with the driver keeping its task events (``DRIVER_ENVIRONMENT`` left out), as
-  before issue 17: its disconnect waits to flush them.
+  before issue 17: its disconnect waits to flush them;
+* ``kept-later``: ``kept`` with the actors asked for ``LATER_S`` after ``ray.init``: if a kept Ray started
+  workers for a new job when its driver connects, they would be ready sooner (they are not).
 
 Per variant: ``ray.init``'s wall, two actors' readiness, the CPU seconds each process kind used by then (the
 driver and everything it started; for a kept Ray, the cluster's processes too), their CPU over the next
@@ -34,6 +36,8 @@ from pathlib import Path
 from bench.campaign_overhead import _kind, _processes, _tree, end_ray, start_head
 
 IDLE_S = 5.0
+#: How long ``kept-later`` waits between ``ray.init`` and asking for the actors.
+LATER_S = 1.5
 CALLS = 300
 
 
@@ -72,6 +76,9 @@ def probe(variant: str) -> dict[str, object]:
         address = (Path(os.environ["RAY_TMPDIR"]) / "ray" / "ray_current_cluster").read_text().strip()
         ray.init(address=address, **quiet)
     init = time.perf_counter() - start
+    if variant == "kept-later":
+        time.sleep(LATER_S)  # what is measured is the actors' start after it, not this wait
+        start = time.perf_counter() - init
 
     class Probe:
         def nice(self) -> int:
@@ -132,7 +139,7 @@ def main() -> None:
         return
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
     for repeat in range(args.repeats):
-        for variant in ("before", "own", "kept", "kept-lean", "kept-events"):
+        for variant in ("before", "own", "kept", "kept-lean", "kept-events", "kept-later"):
             folder = Path(tempfile.mkdtemp(prefix="rs", dir="/tmp"))
             try:
                 if variant.startswith("kept"):

@@ -80,11 +80,11 @@ _WALK = State.WALK_TO_TARGET
 _STOP = State.STOP_AT_TARGET
 
 #: Contacts and constraint rows per world the simulation is sized for (per world; the contacts are one pool
-#: of ``NCONMAX`` x worlds). Measured with C MuJoCo: walking and falling trials (the fall check stands the
-#: robot up before anything but the soles touches the floor) at most 8 contacts and 33 rows; a robot lying on
-#: the floor (collapsed without control, on its back, front or side) at most 19 contacts and 77 rows, more
-#: than MuJoCo Warp's default 64 rows for this model. The sizes do not change a trajectory (measured: the
-#: same outcomes bit for bit at 64, 128 and 256 rows), only what fits.
+#: of ``NCONMAX`` x worlds). Measured with C MuJoCo (``python -m bench.nao_contact_sizes``): walking and
+#: falling trials (the fall check stands the robot up before anything but the soles touches the floor) at
+#: most 8 contacts and 33 rows; a robot lying on the floor in the halt pose, on its back, front or side, at
+#: most 17 contacts and 69 rows, more than MuJoCo Warp's default 64 rows for this model. The sizes leave
+#: about 2.5 and 1.7 times that; a larger buffer changes what fits, not the physics of what does.
 NCONMAX = 48
 NJMAX = 128
 
